@@ -1,0 +1,51 @@
+# The workspace's two user commands (README):
+#   make demo   runs the main job on the built-in defaults
+#   make test   runs every test (package tests with colcon test, then the workspace tests)
+# Both create the virtual environment and build the workspace first if needed.
+
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.requirements-installed
+OUT ?= out
+# Each test run gets its own DDS domain and keeps discovery on this machine.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 200 + 20 )))
+
+# Source the venv and the colcon install space; rclpy's .pth hook sets LD_LIBRARY_PATH.
+RUN := source $(VENV)/bin/activate && source install/setup.bash &&
+
+SOURCES := $(shell find src -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' | sort)
+
+.PHONY: demo test build venv bench clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $@
+
+build: install/.built
+
+install/.built: $(STAMP) $(SOURCES)
+	mkdir -p log
+	source $(VENV)/bin/activate && colcon build --event-handlers console_cohesion- summary- \
+		status- terminal_title- > log/colcon-build.txt 2>&1 \
+		|| (tail -n 40 log/colcon-build.txt; exit 1) || exit 1
+	touch $@
+
+demo: build
+	$(RUN) chisel demo --out $(OUT)
+
+test: build
+	$(RUN) colcon test --return-code-on-test-failure --event-handlers console_direct- \
+		--pytest-args -q -p no:cacheprovider
+	$(RUN) colcon test-result --verbose
+	$(RUN) python -m pytest -q -p no:cacheprovider test
+
+bench: build
+	$(RUN) chisel bench
+
+clean:
+	rm -rf build install log $(OUT)

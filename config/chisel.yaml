@@ -1,0 +1,59 @@
+# Parameters of the chisel force display, in the ROS 2 parameter-file format:
+#   ros2 run chisel_virtual_model virtual_model --ros-args --params-file config/chisel.yaml
+# The in-process simulator (`chisel sim`) and `chisel graph` read the same file.
+# Defaults are the paper's values; every name, unit and range is listed in
+# docs/parameters.md and in each node's parameter descriptors.
+
+/**:
+  ros__parameters:
+    control_period_s: 0.001        # 1 kHz control rate
+    timing_mode: realtime          # realtime | lockstep (chisel graph sets it per run)
+
+/chisel/force_sensor:
+  ros__parameters:
+    source: scenario               # scenario | bag (operator replay)
+    scenario_file: config/scenarios/default.yaml
+    frame_id: force_sensor
+
+/chisel/virtual_model:
+  ros__parameters:
+    chiseling_axis: y
+    low_pass:
+      cutoff_rad_s: 10.0           # w_f, Eq 17
+    contact:                       # Table 1 (a), contacting hard tissue
+      mass_kg: 100.0
+      damping_ns_m: 12000.0
+      stiffness_n_m: 360000.0
+    air:                           # Table 1 (b), chisel in air
+      mass_kg: 2.0
+      damping_ns_m: 20.0
+    tissue:
+      width_m: 0.01                # delta
+    blow:
+      dead_band_n: 30.0            # F_d, Eq 16
+      hysteresis_n: 2.0
+      advance_slope_m_per_n: 6.38e-5   # Eq 15
+      advance_offset_m: -3.81e-4
+    force_range_n: 2000.0
+
+/chisel/admittance:
+  ros__parameters:
+    controller: two_dof            # two_dof | conventional
+    phase_lead:                    # C(s) = k (1 + alpha T s) / (1 + T s), Eq 18
+      gain_per_s: 3.0
+      alpha: 1.46
+      time_constant_s: 0.42
+    velocity_limit_m_s: 0.76
+    switch_ramp_s: 0.05
+    watchdog:
+      timeout_s: 0.005
+
+/chisel/drive_sim:
+  ros__parameters:
+    time_constant_s: [0.00493, 0.00491, 0.00576]   # T_m x, y, z, Eq 8
+    gain: [1.0, 1.0, 1.0]                          # K_m
+    velocity_limit_m_s: 0.76
+    travel_min_m: [-0.145, -0.145, -0.145]
+    travel_max_m: [0.145, 0.145, 0.145]
+    initial_position_m: [0.0, -0.02, 0.0]
+    command_timeout_s: 0.005

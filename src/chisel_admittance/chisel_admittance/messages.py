@@ -1,0 +1,11 @@
+"""The velocity command as a message (shared by the node and the simulator)."""
+
+from chisel_common.messages import joint_state_msg
+from chisel_common.topics import AXES
+
+__all__ = ['command_msg']
+
+
+def command_msg(t_ns, velocity_m_s):
+    """Velocity command per axis; position and effort mean nothing here and stay empty."""
+    return joint_state_msg(t_ns, AXES, velocity=velocity_m_s)

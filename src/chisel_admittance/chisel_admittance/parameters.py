@@ -1,0 +1,45 @@
+"""Parameters of the admittance controller node (one description for node and simulator)."""
+
+from chisel_common.params import ParamSpec, ParameterError
+
+from .admittance_law import CONTROLLERS, AdmittanceLaw
+from .phase_lead import PhaseLead
+
+__all__ = ['ADMITTANCE_PARAMETERS', 'make_admittance_law']
+
+ADMITTANCE_PARAMETERS = (
+    ParamSpec('control_period_s', 0.001, 'Control period [s].', min=1e-5, max=0.1,
+              read_only=True),
+    ParamSpec('timing_mode', 'realtime',
+              'realtime: compute on each model output with the latest drive state; lockstep:'
+              ' compute step k once reference, feedforward and joint state k are in.',
+              choices=('realtime', 'lockstep'), read_only=True),
+    ParamSpec('controller', 'two_dof',
+              'two_dof: feed-forward on the modified model plus phase-lead feedback (Fig 12);'
+              ' conventional: the proper model on the filtered force (Fig 2).',
+              choices=CONTROLLERS),
+    ParamSpec('phase_lead.gain_per_s', 3.0, 'Phase lead gain k [1/s] (paper Eq 18).',
+              min=0.0, min_exclusive=True, max=1000.0),
+    ParamSpec('phase_lead.alpha', 1.46, 'Phase lead alpha (> 1) (paper Eq 18).',
+              min=1.0, min_exclusive=True, max=100.0),
+    ParamSpec('phase_lead.time_constant_s', 0.42, 'Phase lead T [s] (paper Eq 18).',
+              min=0.0, min_exclusive=True, max=100.0),
+    ParamSpec('velocity_limit_m_s', 0.76, 'Command limit [m/s] (device maximum 0.76).',
+              min=0.0, min_exclusive=True, max=0.76),
+    ParamSpec('switch_ramp_s', 0.05, 'Blend time when the controller is switched live [s].',
+              min=0.0, max=10.0),
+    ParamSpec('watchdog.timeout_s', 0.005,
+              'Realtime mode: if the wrench, model outputs or drive state are older than'
+              ' this, the command is zero [s].', min=0.0, min_exclusive=True, max=1.0),
+)
+
+
+def make_admittance_law(params):
+    """Build an :class:`AdmittanceLaw` from resolved parameters."""
+    try:
+        lead = PhaseLead(params['phase_lead.gain_per_s'], params['phase_lead.alpha'],
+                         params['phase_lead.time_constant_s'], params['control_period_s'])
+        return AdmittanceLaw(lead, params['controller'], params['velocity_limit_m_s'],
+                             params['switch_ramp_s'])
+    except ValueError as exc:
+        raise ParameterError(f'admittance: {exc}') from None

@@ -1,0 +1,58 @@
+"""Phase-lead compensator C (paper Eq 18), the 2 DOF controller's feedback.
+
+``C(s) = k (1 + alpha T s) / (1 + T s) = k alpha + k (1 - alpha) / (1 + T s)``:
+a direct term plus a first-order lag state ``q`` with ``T dq/dt = -q + e``.
+The output at ``t_k`` is ``k alpha e_k + k (1 - alpha) q_k`` (SPEC section 2, step
+5); ``q`` then advances with ``e_k`` held (exact ZOH).
+"""
+
+import numpy as np
+
+from chisel_common.lti import first_order_zoh
+
+__all__ = ['PhaseLead']
+
+
+class PhaseLead:
+    """Discrete phase-lead compensator, one channel per array element.
+
+    Parameters
+    ----------
+    gain_per_s : float
+        ``k`` > 0 [1/s] (position error [m] to velocity [m/s]).
+    alpha : float
+        ``alpha`` > 1.
+    time_constant_s : float
+        ``T`` > 0 [s].
+    dt_s : float
+        Control period [s].
+    num_channels : int
+    """
+
+    def __init__(self, gain_per_s=3.0, alpha=1.46, time_constant_s=0.42, dt_s=0.001,
+                 num_channels=3):
+        if not (np.isfinite(gain_per_s) and gain_per_s > 0.0):
+            raise ValueError(f'gain_per_s must be finite and > 0, got {gain_per_s}')
+        if not (np.isfinite(alpha) and alpha > 1.0):
+            raise ValueError(f'alpha must be finite and > 1 (a lead), got {alpha}')
+        if not (np.isfinite(time_constant_s) and time_constant_s > 0.0):
+            raise ValueError(f'time_constant_s must be finite and > 0, got {time_constant_s}')
+        if not dt_s > 0.0:
+            raise ValueError(f'dt_s must be > 0, got {dt_s}')
+        self.gain_per_s, self.alpha = float(gain_per_s), float(alpha)
+        self.time_constant_s, self.dt_s = float(time_constant_s), float(dt_s)
+        self._a, self._b = first_order_zoh(self.time_constant_s, self.dt_s)
+        self.lag_state = np.zeros(num_channels)
+
+    def reset(self, value=0.0):
+        """Set the lag state ``q``."""
+        self.lag_state = np.broadcast_to(np.asarray(value, float), self.lag_state.shape).copy()
+
+    def output(self, error):
+        """``C`` applied to ``error`` at this instant (direct term plus lag state)."""
+        k, alpha = self.gain_per_s, self.alpha
+        return k * alpha * np.asarray(error, float) + k * (1.0 - alpha) * self.lag_state
+
+    def advance(self, error):
+        """Advance the lag state one period with ``error`` held."""
+        self.lag_state = self._a * self.lag_state + self._b * np.asarray(error, float)

@@ -1,0 +1,177 @@
+"""Events, phases and error figures of a run (SPEC sections 8-9).
+
+Computing only: every function takes a :class:`~chisel_bringup.run_data.RunData`
+and returns plain data (dataclasses and dicts of floats) that the CLI prints as
+a table or JSON and the plot module draws. No matplotlib here.
+
+Decisions (also in docs/analysis.md):
+
+* the reference is the proper model on the raw force, ``x_ref = x[P_V(F)]``,
+  and the errors are ``|x_ref - x_d|`` and ``|v_ref - v_d|`` (SPEC section 2);
+* phases, one per sample: **chiseling** from the start of the first mallet
+  blow (raw force on the chiseling axis reaches the dead band) until the
+  split; **after_split** from the split on; before the first blow, samples in
+  situation (a) are **contact** and the rest **movement** (in air);
+* ``run`` is every sample.
+"""
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from chisel_common.topics import AXES
+
+__all__ = [
+    'PHASES', 'Events', 'ErrorFigures', 'Analysis', 'phase_labels', 'find_events',
+    'error_figures', 'analyze', 'compare',
+]
+
+PHASES = ('movement', 'contact', 'chiseling', 'after_split')
+
+
+@dataclass(frozen=True)
+class Events:
+    """Times [s from the first sample] and facts of a run's events."""
+
+    contacts: list = field(default_factory=list)       # [{'time_s', 'position_m'}]
+    blows: list = field(default_factory=list)          # [{'start_s','end_s','peak_n','advance_m'}]
+    split_s: float = None
+
+
+@dataclass(frozen=True)
+class ErrorFigures:
+    """RMS and max of the absolute tracking errors over a set of samples, per axis."""
+
+    samples: int
+    duration_s: float
+    position_rms_m: dict
+    position_max_m: dict
+    velocity_rms_m_s: dict
+    velocity_max_m_s: dict
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Everything ``chisel analyze`` reports for one run."""
+
+    controller: str
+    duration_s: float
+    samples: int
+    chiseling_axis: str
+    events: Events
+    figures: dict                 # phase (or 'run') -> ErrorFigures (absent if empty)
+
+    def to_dict(self):
+        """JSON-ready nested dict."""
+        return asdict(self)
+
+
+def _chiseling_axis(run):
+    return AXES.index(run.meta.get('chiseling_axis', 'y'))
+
+
+def _dead_band(run):
+    return float(run.meta.get('dead_band_n', 30.0))
+
+
+def phase_labels(run):
+    """Phase name per sample (array of str), see the module docstring."""
+    ax = _chiseling_axis(run)
+    n = run.num_samples
+    labels = np.where(run.contact, 'contact', 'movement').astype('<U11')
+    above = np.nonzero(run.wrench[:, ax] >= _dead_band(run))[0]
+    first_blow = above[0] if above.size else n
+    split = np.nonzero(run.split)[0]
+    split_k = split[0] if split.size else n
+    labels[first_blow:split_k] = 'chiseling'
+    labels[split_k:] = 'after_split'
+    return labels
+
+
+def find_events(run):
+    """Contacts (rising edges of situation (a)), blows and the split."""
+    t = run.time_s
+    ax = _chiseling_axis(run)
+    contact = run.contact.astype(int)
+    onsets = np.nonzero(np.diff(contact, prepend=0) == 1)[0]
+    contacts = [{'time_s': float(t[k]), 'position_m': float(run.drive_position_m[k, ax])}
+                for k in onsets]
+    blows = []
+    dead_band = _dead_band(run)
+    ends = np.nonzero(run.blow_peak_n > 0.0)[0]
+    z = run.supported_position_m
+    above = run.wrench[:, ax] >= dead_band
+    for k in ends:
+        start = k
+        while start > 0 and not (above[start] and not above[start - 1]):
+            start -= 1
+        after = z[k]
+        before = z[k - 1] if k > 0 else z[k]
+        blows.append({'start_s': float(t[start]), 'end_s': float(t[k]),
+                      'peak_n': float(run.blow_peak_n[k]), 'advance_m': float(after - before)})
+    split = np.nonzero(run.split)[0]
+    return Events(contacts, blows, float(t[split[0]]) if split.size else None)
+
+
+def error_figures(run, mask=None):
+    """:class:`ErrorFigures` of the samples selected by ``mask`` (default: all)."""
+    if mask is None:
+        mask = np.ones(run.num_samples, dtype=bool)
+    ex = np.abs(run.reference_position_m[mask] - run.drive_position_m[mask])
+    ev = np.abs(run.reference_velocity_m_s[mask] - run.drive_velocity_m_s[mask])
+    dt = float(np.median(np.diff(run.t_ns))) * 1e-9 if run.num_samples > 1 else 0.0
+
+    def per_axis(values, reduce):
+        return {a: float(reduce(values[:, i])) for i, a in enumerate(AXES)}
+
+    def rms(v):
+        return np.sqrt(np.mean(v * v))
+
+    return ErrorFigures(int(mask.sum()), float(mask.sum() * dt), per_axis(ex, rms),
+                        per_axis(ex, np.max), per_axis(ev, rms), per_axis(ev, np.max))
+
+
+def analyze(run):
+    """Events and per-phase error figures of one run."""
+    labels = phase_labels(run)
+    figures = {'run': error_figures(run)}
+    for phase in PHASES:
+        mask = labels == phase
+        if mask.any():
+            figures[phase] = error_figures(run, mask)
+    duration = float(run.time_s[-1] + np.median(np.diff(run.t_ns)) * 1e-9) \
+        if run.num_samples > 1 else 0.0
+    return Analysis(str(run.meta.get('controller', 'unknown')), duration, run.num_samples,
+                    AXES[_chiseling_axis(run)], find_events(run), figures)
+
+
+def compare(first, second, axis=None):
+    """Ratios ``second / first`` of the RMS errors per phase, on the chiseling axis.
+
+    Parameters
+    ----------
+    first, second : Analysis
+    axis : str, optional
+        Axis name; default the chiseling axis of ``first``.
+
+    Returns
+    -------
+    dict
+        ``{phase: {'position_rms_ratio': r, 'velocity_rms_ratio': r}}`` for the
+        phases both runs have. A ratio below 1 means ``second`` tracks better.
+    """
+    axis = axis or first.chiseling_axis
+    out = {}
+    for phase in ('run',) + PHASES:
+        a, b = first.figures.get(phase), second.figures.get(phase)
+        if a is None or b is None:
+            continue
+        out[phase] = {
+            'position_rms_ratio': _ratio(b.position_rms_m[axis], a.position_rms_m[axis]),
+            'velocity_rms_ratio': _ratio(b.velocity_rms_m_s[axis], a.velocity_rms_m_s[axis]),
+        }
+    return out
+
+
+def _ratio(num, den):
+    return float(num / den) if den > 0.0 else float('inf') if num > 0.0 else 1.0

@@ -1,0 +1,196 @@
+"""The ``chisel`` command: simulate, run the graph, inspect and analyse bags.
+
+Every subcommand prints a one-line ``chisel <cmd>: error: ...`` and exits 2 on
+bad input (missing file, bad parameter, bad scenario), never a traceback.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+__all__ = ['main']
+
+CONTROLLERS = ('two_dof', 'conventional')
+
+
+class UserError(Exception):
+    """A problem with the user's input; printed as one line, exit code 2."""
+
+
+def _common(p, out=True):
+    p.add_argument('--config', default='config/chisel.yaml',
+                   help='ROS 2 parameter file (default: %(default)s)')
+    p.add_argument('--scenario', default=None,
+                   help='operator scenario YAML (default: the force_sensor scenario_file)')
+    if out:
+        p.add_argument('--out', default=None, help='bag directory to write')
+
+
+def _load(args, controller=None):
+    from chisel_common.params import ParameterError
+    from chisel_force_sensor.scenario import Scenario, ScenarioError
+
+    from .config import load_config
+
+    overrides = {'admittance': {'controller': controller}} if controller else None
+    try:
+        config = load_config(args.config, overrides)
+        path = args.scenario or config['force_sensor']['scenario_file']
+        scenario = Scenario.from_yaml(path)
+    except (ParameterError, ScenarioError) as exc:
+        raise UserError(str(exc)) from None
+    return config, scenario
+
+
+def _operator_force(args, config, scenario):
+    dt = config['drive_sim']['control_period_s']
+    if getattr(args, 'force_bag', None):
+        from .operator import recorded_wrench
+        try:
+            return recorded_wrench(args.force_bag)
+        except (OSError, ValueError) as exc:
+            raise UserError(f'--force-bag {args.force_bag}: {exc}') from None
+    return scenario.samples(dt)
+
+
+def cmd_sim(args):
+    """Run the in-process simulation and write a bag."""
+    from .analysis import analyze
+    from .report import format_analysis
+    from .simulator import simulate_to_bag
+
+    controllers = CONTROLLERS if args.controller == 'both' else (args.controller,)
+    out = Path(args.out or 'out/sim')
+    for controller in controllers:
+        config, scenario = _load(args, controller)
+        bag_dir = out / controller if len(controllers) > 1 else out
+        _refuse_existing(bag_dir)
+        t0 = time.perf_counter()
+        run = simulate_to_bag(config, _operator_force(args, config, scenario), bag_dir,
+                              custom_data={'chisel.scenario': scenario.name})
+        elapsed = time.perf_counter() - t0
+        print(f'chisel sim: {controller}: {run.num_samples} cycles'
+              f' ({run.num_samples * config["drive_sim"]["control_period_s"]:.3f} s simulated)'
+              f' in {elapsed:.2f} s -> {bag_dir}')
+        print(format_analysis(analyze(run)))
+    return 0
+
+
+def _refuse_existing(bag_dir):
+    if bag_dir.exists() and any(bag_dir.iterdir()):
+        raise UserError(f'{bag_dir} exists and is not empty (choose another --out or remove it)')
+
+
+def cmd_analyze(args):
+    """Events and error figures of one bag, or a comparison of two."""
+    from .analysis import analyze
+    from .report import format_analysis, format_comparison
+    from .run_data import read_run
+
+    results = []
+    for path in args.bags:
+        try:
+            results.append(analyze(read_run(path)))
+        except (OSError, ValueError) as exc:
+            raise UserError(f'{path}: {exc}') from None
+    if args.json:
+        from .analysis import compare
+        doc = {'runs': [r.to_dict() for r in results]}
+        if len(results) == 2:
+            doc['ratios'] = compare(results[0], results[1])
+        print(json.dumps(doc, indent=2))
+        return 0
+    for path, result in zip(args.bags, results):
+        print(f'== {path}')
+        print(format_analysis(result))
+    if len(results) == 2:
+        print('== comparison')
+        print(format_comparison(results[0], results[1]))
+    return 0
+
+
+def cmd_info(args):
+    """Summary of a bag like ``ros2 bag info``."""
+    from .bag import bag_info, format_info
+    try:
+        print(format_info(bag_info(args.bag)))
+    except (OSError, ValueError) as exc:
+        raise UserError(f'{args.bag}: {exc}') from None
+    return 0
+
+
+def cmd_demo(args):
+    """The README's main job: the default scenario with both controllers, compared."""
+    from .analysis import analyze
+    from .report import format_analysis, format_comparison
+
+    out = Path(args.out)
+    results = {}
+    for controller in ('conventional', 'two_dof'):
+        config, scenario = _load(args, controller)
+        bag_dir = out / f'demo_{controller}'
+        if bag_dir.exists():
+            import shutil
+            shutil.rmtree(bag_dir)
+        run = _demo_run(args, config, scenario, controller, bag_dir)
+        results[controller] = analyze(run)
+        print(f'== {controller}: {bag_dir}')
+        print(format_analysis(results[controller]))
+    print('== comparison (the paper: 2 DOF tracks the virtual model closer)')
+    print(format_comparison(results['conventional'], results['two_dof']))
+    return 0
+
+
+def _demo_run(args, config, scenario, controller, bag_dir):
+    from .simulator import simulate_to_bag
+    return simulate_to_bag(config, scenario.samples(config['drive_sim']['control_period_s']),
+                           bag_dir, custom_data={'chisel.scenario': scenario.name})
+
+
+def build_parser():
+    """The argument parser of ``chisel``."""
+    parser = argparse.ArgumentParser(prog='chisel', description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    p = sub.add_parser('sim', help='in-process simulation of config + scenario, writes a bag')
+    _common(p)
+    p.add_argument('--controller', choices=CONTROLLERS + ('both',), default='two_dof')
+    p.add_argument('--force-bag', default=None,
+                   help='take the operator force from this bag instead of the scenario')
+    p.set_defaults(func=cmd_sim)
+
+    p = sub.add_parser('analyze', help='events and error figures of one bag, or compare two')
+    p.add_argument('bags', nargs='+', metavar='BAG')
+    p.add_argument('--json', action='store_true', help='machine-readable output')
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser('info', help='summary of a bag, like ros2 bag info')
+    p.add_argument('bag', metavar='BAG')
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser('demo', help='the default scenario with both controllers, compared')
+    _common(p, out=False)
+    p.add_argument('--out', default='out', help='directory for the bags (default: %(default)s)')
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv=None):
+    """Entry point of the ``chisel`` executable."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, 'command', None) == 'analyze' and len(args.bags) > 2:
+        parser.error('analyze takes one or two bags')
+    try:
+        return args.func(args)
+    except UserError as exc:
+        print(f'chisel {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""Conversions between numpy arrays and the graph's standard messages.
+
+Imports the message packages only (no rclpy node machinery), so the
+in-process simulator builds byte-identical messages to the nodes'.
+"""
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+__all__ = [
+    'stamp_from_ns', 'ns_from_stamp', 'wrench_msg', 'wrench_values', 'joint_state_msg',
+    'joint_field',
+]
+
+_NS = 1_000_000_000
+
+
+def stamp_from_ns(t_ns):
+    """``builtin_interfaces/Time`` for integer nanoseconds."""
+    t_ns = int(t_ns)
+    return Time(sec=t_ns // _NS, nanosec=t_ns % _NS)
+
+
+def ns_from_stamp(stamp):
+    """Integer nanoseconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec * _NS + stamp.nanosec
+
+
+def wrench_msg(t_ns, values, frame_id):
+    """``WrenchStamped`` from ``(fx, fy, fz, tx, ty, tz)`` at ``t_ns``."""
+    msg = WrenchStamped()
+    msg.header.stamp = stamp_from_ns(t_ns)
+    msg.header.frame_id = frame_id
+    f, t = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in values)
+    return msg
+
+
+def wrench_values(msg):
+    """``(fx, fy, fz, tx, ty, tz)`` of a ``WrenchStamped`` as a numpy array."""
+    f, t = msg.wrench.force, msg.wrench.torque
+    return np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+
+
+def joint_state_msg(t_ns, names, position=(), velocity=(), effort=()):
+    """``JointState`` at ``t_ns``; empty fields mean 'not meaningful here'."""
+    msg = JointState()
+    msg.header.stamp = stamp_from_ns(t_ns)
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def joint_field(msg, field, names):
+    """Values of ``field`` (``'position'``...) for ``names``, in that order.
+
+    Raises
+    ------
+    ValueError
+        If a name is missing or the field is shorter than the name list.
+    """
+    values = getattr(msg, field)
+    index = {n: i for i, n in enumerate(msg.name)}
+    try:
+        return np.array([values[index[n]] for n in names], dtype=float)
+    except (KeyError, IndexError):
+        raise ValueError(f'JointState lacks {field} for joints {list(names)}'
+                         f' (has {list(msg.name)})') from None

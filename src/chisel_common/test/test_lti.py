@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+
+from chisel_common.lti import expm, first_order_zoh, zoh_discretize
+from chisel_common.testing import held_input_response
+
+
+def test_expm_of_rotation_generator_is_rotation():
+    theta = 2.7  # large enough to need squarings
+    a = np.array([[0.0, -theta], [theta, 0.0]])
+    expected = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    np.testing.assert_allclose(expm(a), expected, rtol=0, atol=1e-14)
+
+
+def test_expm_of_diagonal_and_nilpotent():
+    np.testing.assert_allclose(expm(np.diag([-3.0, 0.5, 40.0])),
+                               np.diag(np.exp([-3.0, 0.5, 40.0])), rtol=1e-13)
+    n = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_allclose(expm(n), np.eye(3) + n + n @ n / 2, rtol=0, atol=1e-15)
+
+
+def test_expm_rejects_bad_input():
+    with pytest.raises(ValueError, match='square'):
+        expm(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match='finite'):
+        expm(np.array([[np.nan]]))
+
+
+def test_zoh_of_double_integrator_matches_closed_form():
+    dt = 0.01
+    phi, gamma = zoh_discretize([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], dt)
+    np.testing.assert_allclose(phi, [[1.0, dt], [0.0, 1.0]], rtol=0, atol=1e-16)
+    np.testing.assert_allclose(gamma, [[dt * dt / 2], [dt]], rtol=1e-14)
+
+
+def test_first_order_zoh_matches_exponential_and_keeps_precision():
+    a, b = first_order_zoh(0.42, 0.001)
+    assert a == pytest.approx(np.exp(-0.001 / 0.42), rel=1e-15)
+    assert a + b == pytest.approx(1.0, abs=1e-16)
+    _, tiny = first_order_zoh(1e6, 1e-6)
+    assert tiny == pytest.approx(1e-12, rel=1e-9)
+
+
+def test_zoh_rejects_bad_period_and_shapes():
+    with pytest.raises(ValueError, match='dt_s'):
+        zoh_discretize([[0.0]], [[1.0]], 0.0)
+    with pytest.raises(ValueError, match='rows'):
+        zoh_discretize([[0.0]], [[1.0], [2.0]], 0.1)
+
+
+def test_held_input_response_of_integrator_is_running_sum():
+    u = np.array([1.0, 2.0, -1.0, 0.5])
+    y = held_input_response(lambda t: t, u, 0.1)
+    np.testing.assert_allclose(y, 0.1 * np.concatenate([[0.0], np.cumsum(u)[:-1]]),
+                               rtol=1e-14, atol=1e-16)

@@ -1,0 +1,135 @@
+"""Servo drive model P_D (paper Eq 8) with the device's limits.
+
+``T_m dv/dt = -v + K_m (u + d)``, ``dx/dt = v`` per translational axis, advanced
+with the exact zero-order-hold solution over one control period. The device
+limits of SPEC section 3 are applied on top: the velocity command saturates at
+the drive's maximum velocity and the carriage stops hard at the ends of travel.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from chisel_common.lti import first_order_zoh
+
+__all__ = ['Drive', 'DriveStep']
+
+
+@dataclass(frozen=True)
+class DriveStep:
+    """What happened in one drive step.
+
+    Attributes
+    ----------
+    applied_command : numpy.ndarray
+        Command actually applied over the step after limiting [m/s].
+    saturated : numpy.ndarray of bool
+        Axes whose command was beyond the velocity limit.
+    at_stop : numpy.ndarray of bool
+        Axes that hit a hard stop during the step.
+    rejected : bool
+        The command held a non-finite value; zero was applied on those axes.
+    """
+
+    applied_command: np.ndarray
+    saturated: np.ndarray
+    at_stop: np.ndarray
+    rejected: bool
+
+
+class Drive:
+    """Velocity-controlled servo drives, one first-order lag plus integrator per axis.
+
+    Parameters
+    ----------
+    time_constant_s : array_like
+        ``T_m`` per axis [s], > 0.
+    gain : array_like
+        ``K_m`` per axis [(m/s)/(m/s)], > 0.
+    dt_s : float
+        Control period [s].
+    velocity_limit_m_s : float
+        Largest velocity command the drive accepts [m/s].
+    travel_min_m, travel_max_m : array_like
+        Hard stops per axis [m].
+    initial_position_m : array_like
+        Position at ``reset()`` [m].
+    """
+
+    def __init__(self, time_constant_s, gain, dt_s, velocity_limit_m_s,
+                 travel_min_m, travel_max_m, initial_position_m):
+        self.time_constant_s = _positive('time_constant_s', time_constant_s)
+        self.gain = _positive('gain', gain, like=self.time_constant_s)
+        if not dt_s > 0.0:
+            raise ValueError(f'dt_s must be > 0, got {dt_s}')
+        if not velocity_limit_m_s > 0.0:
+            raise ValueError(f'velocity_limit_m_s must be > 0, got {velocity_limit_m_s}')
+        self.dt_s = float(dt_s)
+        self.velocity_limit_m_s = float(velocity_limit_m_s)
+        n = self.time_constant_s.shape
+        self.travel_min_m = np.broadcast_to(np.asarray(travel_min_m, float), n).copy()
+        self.travel_max_m = np.broadcast_to(np.asarray(travel_max_m, float), n).copy()
+        if np.any(self.travel_min_m >= self.travel_max_m):
+            raise ValueError('travel_min_m must be below travel_max_m on every axis')
+        self.initial_position_m = np.broadcast_to(np.asarray(initial_position_m, float), n).copy()
+        if np.any((self.initial_position_m < self.travel_min_m)
+                  | (self.initial_position_m > self.travel_max_m)):
+            raise ValueError('initial_position_m must lie within the travel on every axis')
+        # Exact ZOH of [x, v]: v' = a v + (1-a) K u,
+        # x' = x + T (1-a) v + K (dt - T (1-a)) u.
+        a, one_minus_a = first_order_zoh(self.time_constant_s, self.dt_s)
+        self._a = a
+        self._bv = one_minus_a * self.gain
+        self._cxv = self.time_constant_s * one_minus_a
+        self._bx = self.gain * (self.dt_s - self._cxv)
+        self.reset()
+
+    @property
+    def num_axes(self):
+        """Number of axes."""
+        return self.time_constant_s.size
+
+    def reset(self, position_m=None):
+        """Put the drive at rest at ``position_m`` (default: the initial position)."""
+        p = self.initial_position_m if position_m is None else position_m
+        self.position = np.broadcast_to(np.asarray(p, float), self.time_constant_s.shape).copy()
+        self.velocity = np.zeros_like(self.position)
+
+    def step(self, command_m_s, disturbance_m_s=0.0):
+        """Advance one period with the command held; return a :class:`DriveStep`.
+
+        Parameters
+        ----------
+        command_m_s : array_like
+            Velocity command ``u`` per axis [m/s]. Non-finite entries are
+            replaced by zero (and reported): a NaN never moves the carriage.
+        disturbance_m_s : array_like
+            Disturbance ``d`` added at the drive input [m/s].
+        """
+        u = np.array(command_m_s, dtype=float).reshape(self.position.shape)
+        bad = ~np.isfinite(u)
+        u[bad] = 0.0
+        saturated = np.abs(u) > self.velocity_limit_m_s
+        u = np.clip(u, -self.velocity_limit_m_s, self.velocity_limit_m_s)
+        total = u + disturbance_m_s
+        x = self.position + self._cxv * self.velocity + self._bx * total
+        v = self._a * self.velocity + self._bv * total
+        below = x < self.travel_min_m
+        above = x > self.travel_max_m
+        at_stop = below | above
+        if np.any(at_stop):
+            # A hard stop: the carriage stays at the end of travel and loses
+            # the velocity that pushes into it.
+            x = np.clip(x, self.travel_min_m, self.travel_max_m)
+            v = np.where(below, np.maximum(v, 0.0), np.where(above, np.minimum(v, 0.0), v))
+        self.position, self.velocity = x, v
+        return DriveStep(u, saturated, at_stop, bool(np.any(bad)))
+
+
+def _positive(name, value, like=None):
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if like is not None:
+        arr = np.broadcast_to(arr, like.shape).copy()
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise ValueError(f'{name} must be finite and > 0, got {value!r}')
+    return arr

@@ -1,0 +1,11 @@
+"""The drive's measured state as a message (shared by the node and the simulator)."""
+
+from chisel_common.messages import joint_state_msg
+from chisel_common.topics import AXES
+
+__all__ = ['joint_states_msg']
+
+
+def joint_states_msg(t_ns, position_m, velocity_m_s):
+    """Measured position and velocity per axis at the drive's sample time."""
+    return joint_state_msg(t_ns, AXES, position_m, velocity_m_s)

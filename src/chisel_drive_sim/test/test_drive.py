@@ -1,0 +1,108 @@
+import numpy as np
+import pytest
+
+from chisel_common.testing import held_input_response
+from chisel_drive_sim.drive import Drive
+
+T_M = np.array([0.00493, 0.00491, 0.00576])  # paper Eq 8
+DT = 0.001
+
+
+def make(**kw):
+    args = dict(time_constant_s=T_M, gain=[1.0, 1.0, 1.0], dt_s=DT, velocity_limit_m_s=0.76,
+                travel_min_m=-10.0, travel_max_m=10.0, initial_position_m=0.0)
+    args.update(kw)
+    return Drive(**args)
+
+
+def run(drive, commands):
+    pos, vel = [], []
+    for u in commands:
+        pos.append(drive.position.copy())
+        vel.append(drive.velocity.copy())
+        drive.step(u)
+    return np.array(pos), np.array(vel)
+
+
+def step_position(t, tm, km):
+    return km * (t + tm * np.expm1(-t / tm))
+
+
+def step_velocity(t, tm, km):
+    return -km * np.expm1(-t / tm)
+
+
+def test_step_response_matches_eq8_solution():
+    drive = make(gain=[1.0, 0.8, 1.2])
+    km = np.array([1.0, 0.8, 1.2])
+    n = 200
+    pos, vel = run(drive, [np.full(3, 0.3)] * n)
+    t = np.arange(n) * DT
+    for i in range(3):
+        x = 0.3 * step_position(t, T_M[i], km[i])
+        v = 0.3 * step_velocity(t, T_M[i], km[i])
+        np.testing.assert_allclose(pos[:, i], x, rtol=1e-9, atol=1e-9 * np.abs(x).max())
+        np.testing.assert_allclose(vel[:, i], v, rtol=1e-9, atol=1e-9 * np.abs(v).max())
+
+
+def test_held_sine_response_matches_continuous_solution_in_steady_state():
+    n = 600
+    t = np.arange(n) * DT
+    u = 0.2 * np.sin(2 * np.pi * 15.0 * t)
+    drive = make()
+    pos, vel = run(drive, [np.full(3, ui) for ui in u])
+    for i in range(3):
+        x = held_input_response(lambda s: step_position(s, T_M[i], 1.0), u, DT)
+        v = held_input_response(lambda s: step_velocity(s, T_M[i], 1.0), u, DT)
+        late = slice(n // 2, n)
+        np.testing.assert_allclose(pos[late, i], x[late], rtol=0,
+                                   atol=1e-9 * np.abs(x[late]).max())
+        np.testing.assert_allclose(vel[late, i], v[late], rtol=0,
+                                   atol=1e-9 * np.abs(v[late]).max())
+
+
+def test_command_saturates_at_velocity_limit():
+    drive = make()
+    for _ in range(200):
+        result = drive.step([5.0, -5.0, 0.1])
+    assert result.saturated.tolist() == [True, True, False]
+    np.testing.assert_allclose(drive.velocity, [0.76, -0.76, 0.1], rtol=1e-9)
+
+
+def test_hard_stop_holds_position_and_kills_velocity_into_it():
+    drive = make(travel_min_m=-0.145, travel_max_m=0.145, initial_position_m=0.14)
+    hits = [drive.step([0.5, 0.5, -0.5]).at_stop for _ in range(100)]
+    assert drive.position[0] == 0.145 and drive.velocity[0] == 0.0
+    assert any(h[0] for h in hits)
+    assert drive.position[2] < 0.14  # the other direction is free
+
+
+def test_nan_command_is_replaced_by_zero_and_reported():
+    drive = make()
+    drive.step([0.1, 0.1, 0.1])
+    result = drive.step([np.nan, np.inf, 0.1])
+    assert result.rejected
+    assert np.all(np.isfinite(drive.position)) and np.all(np.isfinite(drive.velocity))
+    assert result.applied_command.tolist() == [0.0, 0.0, 0.1]
+
+
+def test_stops_on_its_own_with_zero_command():
+    drive = make()
+    for _ in range(50):
+        drive.step([0.5, 0.5, 0.5])
+    for _ in range(200):  # 200 ms > 34 time constants
+        drive.step([0.0, 0.0, 0.0])
+    np.testing.assert_allclose(drive.velocity, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize('kw, message', [
+    (dict(time_constant_s=[0.0, 0.1, 0.1]), 'time_constant_s'),
+    (dict(gain=[1.0, -1.0, 1.0]), 'gain'),
+    (dict(dt_s=0.0), 'dt_s'),
+    (dict(velocity_limit_m_s=0.0), 'velocity_limit_m_s'),
+    (dict(travel_min_m=1.0, travel_max_m=0.5), 'travel_min_m'),
+    (dict(initial_position_m=20.0), 'initial_position_m'),
+])
+def test_constructor_names_the_bad_argument(kw, message):
+    with pytest.raises(ValueError, match=message):
+        make(**kw)

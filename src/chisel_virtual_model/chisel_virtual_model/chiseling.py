@@ -1,0 +1,139 @@
+"""The virtual-model side of one control cycle (SPEC section 2, steps 3-6).
+
+:class:`ChiselingModel` chains the low-pass filter, the blow detector, the
+supported object, the situation (Eq 14), the proper model driven by the raw
+force (the reference), and the two feed-forward models driven by the filtered
+force: the modified model (Eq 19, for 2 DOF control) and the proper model (for
+conventional control). The virtual_model node and the in-process simulator
+both call :meth:`ChiselingModel.step` once per cycle.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .low_pass import LowPassFilter
+from .supported_object import BlowDetector, SupportedObject
+from .virtual_model import VirtualModel
+
+__all__ = ['ChiselingModel', 'ModelOutput']
+
+
+@dataclass(frozen=True)
+class ModelOutput:
+    """The model's outputs at ``t_k`` (before its states advance).
+
+    All arrays have one entry per axis.
+    """
+
+    force_n: np.ndarray
+    filtered_force_n: np.ndarray
+    reference_position_m: np.ndarray
+    reference_velocity_m_s: np.ndarray
+    feedforward_position_m: np.ndarray
+    feedforward_velocity_m_s: np.ndarray
+    proper_feedforward_position_m: np.ndarray
+    proper_feedforward_velocity_m_s: np.ndarray
+    supported_position_m: float
+    contact: bool
+    split: bool
+    blow_peak_n: float
+    blow_advance_m: float
+    rejected: bool
+
+
+class ChiselingModel:
+    """Virtual model with tissue, blows and split along one chiseling axis.
+
+    Parameters
+    ----------
+    contact, air : ModelParameters
+        Table 1 situations (a) and (b).
+    cutoff_rad_s : float
+        Low-pass cut-off ``w_f`` [rad/s].
+    dt_s : float
+        Control period [s].
+    chiseling_axis : int
+        Index of the axis the tissue lies along (1 = y).
+    blow_detector : BlowDetector
+    supported_object : SupportedObject
+    force_range_n : float
+        Largest plausible force magnitude; a sample beyond it, or non-finite,
+        is rejected and the last good sample is used instead (SPEC section 6).
+    num_axes : int
+    """
+
+    def __init__(self, contact, air, cutoff_rad_s, dt_s, chiseling_axis=1,
+                 blow_detector=None, supported_object=None, force_range_n=2000.0, num_axes=3):
+        if not 0 <= chiseling_axis < num_axes:
+            raise ValueError(f'chiseling_axis must be in [0, {num_axes}), got {chiseling_axis}')
+        if not force_range_n > 0.0:
+            raise ValueError(f'force_range_n must be > 0, got {force_range_n}')
+        self.chiseling_axis = int(chiseling_axis)
+        self.force_range_n = float(force_range_n)
+        self.low_pass = LowPassFilter(cutoff_rad_s, dt_s, num_axes)
+        self.blow_detector = blow_detector or BlowDetector()
+        self.supported_object = supported_object or SupportedObject()
+        self.reference = VirtualModel(contact, air, dt_s, num_axes)
+        self.feedforward = VirtualModel(contact, air, dt_s, num_axes, modified=True)
+        self.proper_feedforward = VirtualModel(contact, air, dt_s, num_axes)
+        self._num_axes = num_axes
+        self.reset(np.zeros(num_axes))
+
+    def reset(self, drive_position_m):
+        """Start over with every model at rest at the drive's position."""
+        self.low_pass.reset(0.0)
+        self.blow_detector.reset()
+        self.supported_object.reset()
+        for model in (self.reference, self.feedforward, self.proper_feedforward):
+            model.reset(drive_position_m)
+        self._last_force = np.zeros(self._num_axes)
+        self.rejected_samples = 0
+
+    def accept(self, force_n):
+        """Return ``(force, rejected)``: the sample, or the last good one if it is bad."""
+        f = np.asarray(force_n, float)
+        if f.shape != self._last_force.shape or not np.all(np.isfinite(f)) \
+                or np.any(np.abs(f) > self.force_range_n):
+            self.rejected_samples += 1
+            return self._last_force.copy(), True
+        self._last_force = f.copy()
+        return f, False
+
+    def step(self, force_n, drive_position_m):
+        """Run steps 3-6 of cycle k for the model; return its :class:`ModelOutput`.
+
+        Parameters
+        ----------
+        force_n : array_like
+            Raw force sample ``F_k`` per axis [N].
+        drive_position_m : array_like
+            Measured drive position ``x_d,k`` per axis [m].
+        """
+        f, rejected = self.accept(force_n)
+        x_d = np.asarray(drive_position_m, float)
+        ax = self.chiseling_axis
+        obj = self.supported_object
+        peak = self.blow_detector.step(f[ax])
+        advance = obj.on_blow(peak, x_d[ax]) if peak > 0.0 else 0.0
+        f_v = self.low_pass.output
+        contact = obj.in_contact(f_v[ax], x_d[ax])
+        contact_mask = np.zeros(self._num_axes, dtype=bool)
+        contact_mask[ax] = contact
+        z = np.zeros(self._num_axes)
+        z[ax] = obj.position_m
+        out = ModelOutput(
+            force_n=f, filtered_force_n=f_v.copy(),
+            reference_position_m=self.reference.position.copy(),
+            reference_velocity_m_s=self.reference.velocity.copy(),
+            feedforward_position_m=self.feedforward.position.copy(),
+            feedforward_velocity_m_s=self.feedforward.velocity.copy(),
+            proper_feedforward_position_m=self.proper_feedforward.position.copy(),
+            proper_feedforward_velocity_m_s=self.proper_feedforward.velocity.copy(),
+            supported_position_m=obj.position_m, contact=contact, split=obj.split,
+            blow_peak_n=peak, blow_advance_m=advance, rejected=rejected)
+        self.reference.advance(f, contact_mask, z)
+        self.feedforward.advance(f_v, contact_mask, z)
+        self.proper_feedforward.advance(f_v, contact_mask, z)
+        self.low_pass.advance(f)
+        return out

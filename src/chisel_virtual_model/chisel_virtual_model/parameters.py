@@ -1,0 +1,72 @@
+"""Parameters of the virtual model node (one description for node and simulator)."""
+
+from chisel_common.params import ParamSpec, ParameterError
+from chisel_common.topics import AXES
+
+from .chiseling import ChiselingModel
+from .supported_object import BlowDetector, SupportedObject
+from .virtual_model import ModelParameters
+
+__all__ = ['VIRTUAL_MODEL_PARAMETERS', 'make_chiseling_model']
+
+_POS = dict(min=0.0, min_exclusive=True)
+
+VIRTUAL_MODEL_PARAMETERS = (
+    ParamSpec('control_period_s', 0.001, 'Control period [s].', min=1e-5, max=0.1,
+              read_only=True),
+    ParamSpec('timing_mode', 'realtime',
+              'realtime: compute on each wrench with the latest drive state; lockstep: compute'
+              ' step k once wrench k and joint state k are both in.',
+              choices=('realtime', 'lockstep'), read_only=True),
+    ParamSpec('chiseling_axis', 'y', 'Axis the tissue lies along.', choices=AXES,
+              read_only=True),
+    ParamSpec('low_pass.cutoff_rad_s', 10.0, 'Low-pass cut-off w_f [rad/s] (paper Eq 17).',
+              max=1e4, **_POS),
+    ParamSpec('contact.mass_kg', 100.0, 'Situation (a), contacting tissue: mass m [kg].',
+              max=1e6, **_POS),
+    ParamSpec('contact.damping_ns_m', 1.2e4, 'Situation (a): damping c [N s/m].',
+              min=0.0, max=1e9),
+    ParamSpec('contact.stiffness_n_m', 3.6e5, 'Situation (a): stiffness k [N/m].',
+              min=0.0, max=1e10),
+    ParamSpec('air.mass_kg', 2.0, 'Situation (b), chisel in air: mass m [kg].',
+              max=1e6, **_POS),
+    ParamSpec('air.damping_ns_m', 20.0, 'Situation (b): damping c [N s/m] (no spring).',
+              min=0.0, max=1e9),
+    ParamSpec('tissue.width_m', 0.01, 'Tissue width delta [m]; its entry surface is at 0.',
+              max=0.29, **_POS),
+    ParamSpec('blow.dead_band_n', 30.0, 'Mallet blow dead band F_d [N] (paper Eq 16).',
+              max=1e4, **_POS),
+    ParamSpec('blow.hysteresis_n', 2.0, 'A blow ends when the force falls below F_d - h [N].',
+              min=0.0, max=1e4),
+    ParamSpec('blow.advance_slope_m_per_n', 6.38e-5, 'Eq 15 slope [m/N].', min=0.0, max=1.0),
+    ParamSpec('blow.advance_offset_m', -3.81e-4, 'Eq 15 offset [m].', min=-1.0, max=1.0),
+    ParamSpec('force_range_n', 2000.0,
+              'Sensor range [N]: samples beyond it, or non-finite, are rejected.',
+              max=1e6, **_POS),
+    ParamSpec('stale_timeout_s', 0.005,
+              'Realtime mode: drive state older than this is stale (counted in diagnostics)'
+              ' [s].', max=1.0, **_POS),
+)
+
+
+def make_chiseling_model(params):
+    """Build a :class:`ChiselingModel` from resolved parameters.
+
+    Raises
+    ------
+    ParameterError
+        If the combination is inconsistent (e.g. hysteresis >= dead band).
+    """
+    try:
+        contact = ModelParameters(params['contact.mass_kg'], params['contact.damping_ns_m'],
+                                  params['contact.stiffness_n_m'])
+        air = ModelParameters(params['air.mass_kg'], params['air.damping_ns_m'], 0.0)
+        blows = BlowDetector(params['blow.dead_band_n'], params['blow.hysteresis_n'])
+        tissue = SupportedObject(params['tissue.width_m'], params['blow.advance_slope_m_per_n'],
+                                 params['blow.advance_offset_m'])
+        return ChiselingModel(contact, air, params['low_pass.cutoff_rad_s'],
+                              params['control_period_s'],
+                              AXES.index(params['chiseling_axis']), blows, tissue,
+                              params['force_range_n'])
+    except ValueError as exc:
+        raise ParameterError(f'virtual_model: {exc}') from None

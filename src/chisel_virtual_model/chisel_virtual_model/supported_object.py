@@ -1,0 +1,116 @@
+"""Mallet blows, the supported object and the switching condition (paper Eq 14-16).
+
+Decisions of SPEC section 2 implemented here:
+
+* a blow starts when the raw force on the chiseling axis rises to the dead band
+  ``F_d`` or above and ends when it falls below ``F_d - h``; its strength is its
+  peak;
+* at a blow's end, if ``z <= x_d`` and ``0 <= z <= delta``, ``z`` advances once by
+  ``max(0, slope*F_peak + offset)`` (Eq 15);
+* ``z > delta`` means the tissue has split, for good.
+"""
+
+import math
+
+__all__ = ['BlowDetector', 'SupportedObject']
+
+
+class BlowDetector:
+    """Finds mallet blows in the raw force with a dead band and hysteresis.
+
+    Parameters
+    ----------
+    dead_band_n : float
+        ``F_d`` [N], > 0: a blow starts at or above it.
+    hysteresis_n : float
+        ``h`` [N], ``0 <= h < F_d``: a blow ends below ``F_d - h``.
+    """
+
+    def __init__(self, dead_band_n=30.0, hysteresis_n=2.0):
+        if not dead_band_n > 0.0 or not math.isfinite(dead_band_n):
+            raise ValueError(f'dead_band_n must be finite and > 0, got {dead_band_n}')
+        if not 0.0 <= hysteresis_n < dead_band_n:
+            raise ValueError(f'hysteresis_n must be in [0, dead_band_n), got {hysteresis_n}')
+        self.dead_band_n = float(dead_band_n)
+        self.hysteresis_n = float(hysteresis_n)
+        self.reset()
+
+    def reset(self):
+        """Forget any blow in progress."""
+        self.in_blow = False
+        self.peak_n = 0.0
+
+    def step(self, force_n):
+        """Feed one raw force sample; return the blow's peak if a blow ends here, else 0."""
+        if self.in_blow:
+            if force_n < self.dead_band_n - self.hysteresis_n:
+                peak, self.in_blow, self.peak_n = self.peak_n, False, 0.0
+                return peak
+            self.peak_n = max(self.peak_n, force_n)
+        elif force_n >= self.dead_band_n:
+            self.in_blow, self.peak_n = True, float(force_n)
+        return 0.0
+
+
+class SupportedObject:
+    """Position ``z`` of the supported object in the tissue, and the split.
+
+    Parameters
+    ----------
+    width_m : float
+        Tissue width ``delta`` [m], > 0.
+    advance_slope_m_per_n : float
+        Slope of Eq 15 [m/N].
+    advance_offset_m : float
+        Offset of Eq 15 [m].
+    initial_position_m : float
+        ``z`` at reset [m] (the paper: 0, the tissue's entry surface).
+    """
+
+    def __init__(self, width_m=0.01, advance_slope_m_per_n=6.38e-5,
+                 advance_offset_m=-3.81e-4, initial_position_m=0.0):
+        if not width_m > 0.0 or not math.isfinite(width_m):
+            raise ValueError(f'width_m must be finite and > 0, got {width_m}')
+        for name, value in (('advance_slope_m_per_n', advance_slope_m_per_n),
+                            ('advance_offset_m', advance_offset_m),
+                            ('initial_position_m', initial_position_m)):
+            if not math.isfinite(value):
+                raise ValueError(f'{name} must be finite, got {value}')
+        self.width_m = float(width_m)
+        self.advance_slope_m_per_n = float(advance_slope_m_per_n)
+        self.advance_offset_m = float(advance_offset_m)
+        self.initial_position_m = float(initial_position_m)
+        self.reset()
+
+    def reset(self):
+        """Put ``z`` back to its initial position; the tissue is whole again."""
+        self.position_m = self.initial_position_m
+        self.split = False
+
+    def advance_for(self, peak_n):
+        """Eq 15: the advance a blow of ``peak_n`` causes [m], never negative."""
+        return max(0.0, self.advance_slope_m_per_n * peak_n + self.advance_offset_m)
+
+    def _inside(self):
+        return 0.0 <= self.position_m <= self.width_m
+
+    def on_blow(self, peak_n, drive_position_m):
+        """A blow of ``peak_n`` ended with the drive at ``drive_position_m``.
+
+        Returns
+        -------
+        float
+            How far ``z`` moved [m] (0 if Eq 16's condition did not hold).
+        """
+        if self.split or not (self.position_m <= drive_position_m and self._inside()):
+            return 0.0
+        step = self.advance_for(peak_n)
+        self.position_m += step
+        if self.position_m > self.width_m:
+            self.split = True
+        return step
+
+    def in_contact(self, filtered_force_n, drive_position_m):
+        """Eq 14: situation (a) holds on the chiseling axis."""
+        return (not self.split and filtered_force_n > 0.0
+                and self.position_m <= drive_position_m <= self.width_m and self._inside())
