@@ -1,0 +1,57 @@
+"""The chisel command line: one-line errors, exit codes, bags it writes."""
+
+import pytest
+
+from chisel_bringup.cli import main
+from chisel_bringup.run_data import read_run
+
+from conftest import CONFIG, SCENARIO
+
+
+def test_sim_writes_a_bag_and_prints_the_figures(tmp_path, capsys):
+    assert main(['sim', '--config', str(CONFIG), '--scenario', str(SCENARIO),
+                 '--controller', 'conventional', '--out', str(tmp_path / 'bag')]) == 0
+    out = capsys.readouterr().out
+    assert 'controller: conventional' in out and 'split@' in out
+    assert read_run(tmp_path / 'bag').num_samples == 7500
+
+
+def test_bad_parameter_is_one_line_naming_it(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(CONFIG.read_text().replace('cutoff_rad_s: 10.0', 'cutoff_rad_s: -1.0'))
+    assert main(['sim', '--config', str(bad), '--scenario', str(SCENARIO),
+                 '--out', str(tmp_path / 'b')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count('\n') == 0
+    assert "parameter 'low_pass.cutoff_rad_s': must be > 0" in err
+    assert '/chisel/virtual_model' in err
+
+
+def test_bad_scenario_is_one_line_naming_the_field(tmp_path, capsys):
+    bad = tmp_path / 'bad_scenario.yaml'
+    bad.write_text(SCENARIO.read_text().replace('width_s: 0.002', 'width_s: -0.002', 1))
+    assert main(['sim', '--config', str(CONFIG), '--scenario', str(bad),
+                 '--out', str(tmp_path / 'b')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count('\n') == 0 and 'width_s' in err
+
+
+def test_existing_output_is_not_overwritten(tmp_path, capsys):
+    (tmp_path / 'b').mkdir()
+    (tmp_path / 'b' / 'keep.txt').write_text('precious')
+    assert main(['sim', '--config', str(CONFIG), '--scenario', str(SCENARIO),
+                 '--out', str(tmp_path / 'b')]) == 2
+    assert 'exists' in capsys.readouterr().err
+    assert (tmp_path / 'b' / 'keep.txt').read_text() == 'precious'
+
+
+def test_analyze_of_a_missing_bag_is_an_error(tmp_path, capsys):
+    assert main(['analyze', str(tmp_path / 'nope')]) == 2
+    assert 'nope' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('argv', [['sim', '--controller', 'pid'], ['frobnicate']])
+def test_usage_errors_exit_2(argv):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2

@@ -1,0 +1,121 @@
+"""The in-process simulator: the paper's result, determinism, and its bags."""
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from chisel_bringup.analysis import analyze
+from chisel_bringup.bag import read_messages
+from chisel_bringup.config import load_config
+from chisel_bringup.run_data import read_run
+from chisel_bringup.simulator import Simulation, simulate_to_bag
+from chisel_common import topics
+from chisel_force_sensor.scenario import Scenario
+
+from conftest import CONFIG, SCENARIO
+
+DT = 0.001
+
+
+@pytest.fixture(scope='module')
+def wrench():
+    return Scenario.from_yaml(SCENARIO).samples(DT)
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory, wrench):
+    out = tmp_path_factory.mktemp('sim')
+    runs = {}
+    for controller in ('conventional', 'two_dof'):
+        config = load_config(CONFIG, {'admittance': {'controller': controller}})
+        runs[controller] = (out / controller,
+                            simulate_to_bag(config, wrench, out / controller))
+    return runs
+
+
+def test_paper_result_two_dof_tracks_closer(bags):
+    conv = analyze(bags['conventional'][1]).figures
+    two = analyze(bags['two_dof'][1]).figures
+    y = 'y'
+    for phase in ('run', 'movement', 'chiseling'):
+        assert two[phase].position_rms_m[y] < conv[phase].position_rms_m[y], phase
+    for phase in ('run', 'movement'):
+        assert two[phase].velocity_rms_m_s[y] < conv[phase].velocity_rms_m_s[y], phase
+
+
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+def test_default_scenario_has_the_story(bags, controller):
+    ev = analyze(bags[controller][1]).events
+    assert len(ev.contacts) >= 2                     # stopped at the edge, contact again
+    assert len(ev.blows) >= 3
+    assert all(b['advance_m'] > 0 for b in ev.blows)
+    for b in ev.blows:                               # Eq 15 for every blow
+        assert b['advance_m'] == pytest.approx(6.38e-5 * b['peak_n'] - 3.81e-4, rel=1e-9)
+    assert ev.split_s is not None and ev.split_s >= ev.blows[2]['end_s']
+    assert ev.contacts[0]['time_s'] < ev.blows[0]['start_s']
+
+
+def test_bag_decodes_to_the_simulated_arrays(bags):
+    bag_dir, run = bags['two_dof']
+    decoded = read_run(bag_dir)
+    for name, array in run.arrays().items():
+        np.testing.assert_array_equal(getattr(decoded, name), array, err_msg=name)
+    assert decoded.meta['controller'] == 'two_dof'
+
+
+def test_rosbags_opens_every_message(bags):
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for bag_dir, run in bags.values():
+        counts = {}
+        with AnyReader([bag_dir], default_typestore=store) as reader:
+            assert {c.topic for c in reader.connections} == set(topics.GRAPH_TOPICS)
+            for conn, _, raw in reader.messages():
+                msg = reader.deserialize(raw, conn.msgtype)
+                counts[conn.topic] = counts.get(conn.topic, 0) + 1
+                if conn.topic == topics.COMMAND:
+                    k = counts[conn.topic] - 1
+                    stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                    assert stamp == run.t_ns[k]
+                    np.testing.assert_array_equal(msg.velocity, run.command_m_s[k])
+        assert counts == {t: run.num_samples for t in topics.GRAPH_TOPICS}
+
+
+def test_same_inputs_give_identical_bag_contents(tmp_path, wrench):
+    config = load_config(CONFIG)
+    contents = []
+    for name in ('a', 'b'):
+        simulate_to_bag(config, wrench[:1500], tmp_path / name)
+        contents.append([(m.topic, m.data, m.log_time_ns) for m in read_messages(tmp_path / name)])
+    assert contents[0] == contents[1]
+
+
+def test_different_seed_changes_the_run(tmp_path):
+    doc = {'scenario': {'name': 's', 'duration_s': 0.2, 'noise': {'force_std_n': 0.1, 'seed': 1},
+                        'channels': {'fy': [{'type': 'constant', 'start_s': 0.0, 'end_s': 0.2,
+                                             'value': 1.0}]}}}
+    sim = Simulation(load_config(CONFIG))
+    a = sim.run(Scenario.from_dict(doc).samples(DT)).command_m_s
+    doc['scenario']['noise']['seed'] = 2
+    b = sim.run(Scenario.from_dict(doc).samples(DT)).command_m_s
+    assert not np.array_equal(a, b)
+
+
+def test_nan_samples_never_reach_the_drive(wrench):
+    bad = wrench[:2000].copy()
+    bad[100:110, 1] = np.nan
+    bad[500, 0] = np.inf
+    bad[800, 2] = 1e6
+    run = Simulation(load_config(CONFIG)).run(bad)
+    assert np.all(np.isfinite(run.command_m_s))
+    assert np.all(np.isfinite(run.drive_position_m))
+    assert run.meta['rejected_samples'] == 12
+
+
+def test_command_respects_the_velocity_limit():
+    n = 3000
+    wrench = np.zeros((n, 6))
+    wrench[:, 1] = -40.0  # pulls hard away from the tissue: the model runs away at 2 m/s
+    run = Simulation(load_config(CONFIG)).run(wrench)
+    assert np.abs(run.command_m_s).max() == pytest.approx(0.76)
+    assert run.drive_position_m[:, 1].min() >= -0.145

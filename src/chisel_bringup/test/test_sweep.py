@@ -1,0 +1,38 @@
+"""SPEC section 9: the simulated loop in air matches s G_conv and s G_2dof."""
+
+import numpy as np
+import pytest
+
+from chisel_bringup.config import load_config
+from chisel_bringup.sweep import analytic_velocity_response, measure_velocity_response
+
+from conftest import CONFIG
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config(CONFIG)
+
+
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+def test_closed_loop_velocity_response_matches_analytic(config, controller):
+    freqs = np.array([0.1, 0.3, 1.0, 3.0, 10.0, 30.0])
+    measured = measure_velocity_response(config, controller, freqs)
+    for j, w in enumerate(freqs):
+        expected = analytic_velocity_response(config, controller, [w], measured.axes[j])[0]
+        gain_db = 20 * np.log10(abs(measured.response[j]) / abs(expected))
+        phase = np.degrees(np.angle(measured.response[j] / expected))
+        assert abs(gain_db) < 0.5, (w, gain_db)
+        assert abs(phase) < 5.0, (w, phase)
+
+
+def test_the_two_controllers_differ_measurably(config):
+    # Guard against a check that cannot fail: at 10 rad/s the analytic curves
+    # differ by far more than the tolerance, and the measurement tells them apart.
+    w = [10.0]
+    conv = analytic_velocity_response(config, 'conventional', w)[0]
+    two = analytic_velocity_response(config, 'two_dof', w)[0]
+    assert abs(20 * np.log10(abs(two) / abs(conv))) > 1.0
+    measured = measure_velocity_response(config, 'conventional', w).response[0]
+    assert abs(np.degrees(np.angle(measured / two))) > 5.0 \
+        or abs(20 * np.log10(abs(measured) / abs(two))) > 0.5
