@@ -16,7 +16,10 @@ CONTROLLERS = ('two_dof', 'conventional')
 
 
 class UserError(Exception):
-    """A problem with the user's input; printed as one line, exit code 2."""
+    """A problem with the user's input; printed as one line, exit code 2.
+
+    Subcommand modules raise it too (``from .cli import UserError``).
+    """
 
 
 def _common(p, out=True):
@@ -121,6 +124,45 @@ def cmd_info(args):
     return 0
 
 
+def cmd_play(args):
+    """Publish a bag with its recorded timing."""
+    import signal
+
+    from .player import PlayOptions, parse_remaps, play
+
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
+    try:
+        options = PlayOptions(rate=args.rate, loop=args.loop, topics=args.topics,
+                              start_offset_s=args.start_offset, clock_hz=args.clock,
+                              remaps=parse_remaps(args.remap),
+                              wait_for_subscribers=args.wait_for_subscribers,
+                              max_loops=args.max_loops)
+        stats = play(args.bag, options, should_stop=lambda: bool(stop))
+    except (OSError, ValueError, TimeoutError) as exc:
+        raise UserError(f'{args.bag}: {exc}') from None
+    total = sum(stats.published.values())
+    print(f'chisel play: {total} messages on {len(stats.published)} topics in'
+          f' {stats.wall_s:.3f} s (bag span {stats.bag_span_s:.3f} s, rate {args.rate:g},'
+          f' {stats.loops} pass{"es" if stats.loops != 1 else ""})')
+    return 0
+
+
+def cmd_repair(args):
+    """Rebuild a bag whose recorder was killed: summary, index, metadata.yaml."""
+    from .bag import repair_bag
+    try:
+        result = repair_bag(args.bag)
+    except (OSError, ValueError) as exc:
+        raise UserError(f'{args.bag}: {exc}') from None
+    print(f'chisel bag repair: {result.bag_dir}: {result.message_count} messages recovered'
+          f' ({"rewritten" if result.rewritten else "already finalized; metadata written"},'
+          f' {result.discarded_bytes} trailing bytes dropped)')
+    for topic, count in sorted(result.topic_message_counts.items()):
+        print(f'  {topic}: {count}')
+    return 0
+
+
 def cmd_demo(args):
     """The README's main job: the default scenario with both controllers, compared."""
     from .analysis import analyze
@@ -170,10 +212,39 @@ def build_parser():
     p.add_argument('bag', metavar='BAG')
     p.set_defaults(func=cmd_info)
 
+    p = sub.add_parser('play', help='publish a bag with its recorded timing, like ros2 bag play')
+    p.add_argument('bag', metavar='BAG')
+    p.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
+    p.add_argument('--loop', action='store_true', help='start over at the end')
+    p.add_argument('--max-loops', type=int, default=0, help='with --loop: stop after N passes')
+    p.add_argument('--topics', nargs='+', default=None, help='only these topics')
+    p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                   help='skip the first S seconds of the bag')
+    p.add_argument('--clock', type=float, nargs='?', const=100.0, default=0.0, metavar='HZ',
+                   help='publish /clock with the bag time (default 100 Hz when given)')
+    p.add_argument('--remap', nargs='+', default=None, metavar='FROM:=TO')
+    p.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
+                   help='wait until every played topic has N matched subscriptions')
+    p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser('bag', help='bag maintenance')
+    bag_sub = p.add_subparsers(dest='bag_command', required=True)
+    r = bag_sub.add_parser('repair', help='rebuild summary, index and metadata.yaml after'
+                           ' the recorder was killed')
+    r.add_argument('bag', metavar='BAG')
+    r.set_defaults(func=cmd_repair)
+    r = sub.add_parser('reindex', help='the same as chisel bag repair')
+    r.add_argument('bag', metavar='BAG')
+    r.set_defaults(func=cmd_repair)
+
     p = sub.add_parser('demo', help='the default scenario with both controllers, compared')
     _common(p, out=False)
     p.add_argument('--out', default='out', help='directory for the bags (default: %(default)s)')
     p.set_defaults(func=cmd_demo)
+
+    # Subcommands that live in their own modules: figures (plot, bode, sweep).
+    from . import figures_cli
+    figures_cli.register(sub)
     return parser
 
 

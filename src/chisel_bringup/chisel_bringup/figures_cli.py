@@ -1,0 +1,182 @@
+"""``chisel plot``, ``chisel bode``, ``chisel sweep``: figures of runs and of the design.
+
+Heavy imports (matplotlib, python-control) happen inside the commands, so the
+other subcommands start fast.
+"""
+
+import math
+
+__all__ = ['register']
+
+DEFAULT_CONFIG = 'config/chisel.yaml'
+
+
+def _user_error(message):
+    from .cli import UserError   # here, not at the top: cli imports this module
+    return UserError(message)
+
+
+def _load_config(path):
+    from chisel_common.params import ParameterError
+
+    from .config import load_config
+    try:
+        return load_config(path)
+    except (ParameterError, OSError) as exc:
+        raise _user_error(str(exc)) from None
+
+
+def _output(path):
+    from pathlib import Path
+    path = Path(path)
+    if path.suffix.lower() != '.png':
+        raise _user_error(f'-o {path}: the figure is a PNG, name it *.png')
+    if path.exists() and path.is_dir():
+        raise _user_error(f'-o {path}: is a directory')
+    return path
+
+
+def cmd_plot(args):
+    """The six panels of one bag, or two bags overlaid."""
+    from .plot import plot_run
+    from .run_data import read_run
+
+    out = _output(args.output)
+    runs = []
+    for path in args.bags:
+        try:
+            runs.append(read_run(path))
+        except (OSError, ValueError) as exc:
+            raise _user_error(f'{path}: {exc}') from None
+        if runs[-1].num_samples < 2:
+            raise _user_error(f'{path}: fewer than two complete cycles, nothing to plot')
+    try:
+        written = plot_run(runs, out, labels=args.labels, axis=args.axis)
+    except ValueError as exc:
+        raise _user_error(str(exc)) from None
+    print(f'chisel plot: {" + ".join(str(b) for b in args.bags)} -> {written}')
+    return 0
+
+
+def _format_margins(name, m):
+    gm = 'inf (phase never reaches -180 deg)' if not math.isfinite(m.gain_margin) \
+        else f'{m.gain_margin_db:.2f} dB at {m.phase_crossover_rad_s:.4g} rad/s'
+    return (f'{name:<28}gain crossover {m.gain_crossover_rad_s:8.4f} rad/s'
+            f'   phase margin {m.phase_margin_deg:7.2f} deg   gain margin {gm}')
+
+
+def cmd_bode(args):
+    """Margins and crossovers of the open loops; the Fig 11 figure with -o."""
+    from .design import loop_design
+
+    config = _load_config(args.config)
+    try:
+        design = loop_design(config, axis=args.axis)
+    except ValueError as exc:
+        raise _user_error(str(exc)) from None
+    adm = config['admittance']
+    print(f'axis {design.axis}: P_Dx = K_m/(s (T_m s + 1)), C = k (1 + alpha T s)/(1 + T s),'
+          f' k = {adm["phase_lead.gain_per_s"]:g} 1/s, alpha = {adm["phase_lead.alpha"]:g},'
+          f' T = {adm["phase_lead.time_constant_s"]:g} s')
+    print(_format_margins('P_Dx C (with phase lead)', design.margins))
+    print(_format_margins('P_Dx k (gain only)', design.margins_gain_only))
+    if args.output:
+        from .plot import plot_bode
+        print(f'chisel bode: -> {plot_bode(design, _output(args.output))}')
+    return 0
+
+
+def _frequencies(values, dt):
+    import numpy as np
+    w = np.asarray(values, dtype=float)
+    nyquist = math.pi / dt
+    bad = [v for v in w if not (math.isfinite(v) and 0.0 < v < nyquist)]
+    if bad:
+        raise _user_error(f'--frequencies: each must be > 0 and below the Nyquist frequency'
+                          f' {nyquist:.0f} rad/s, got {bad[0]:g}')
+    return w
+
+
+def cmd_sweep(args):
+    """Measure v_d/F of the simulated loop in air and compare with the analytic loop."""
+    import numpy as np
+
+    from .design import check_sweep, loop_design
+    from .sweep import DEFAULT_FREQUENCIES_RAD_S, measure_velocity_response
+
+    out = _output(args.output) if args.output else None
+    config = _load_config(args.config)
+    dt = config['drive_sim']['control_period_s']
+    w = _frequencies(args.frequencies or DEFAULT_FREQUENCIES_RAD_S, dt)
+    if not (math.isfinite(args.settle_s) and args.settle_s >= 0.0):
+        raise _user_error(f'--settle-s must be >= 0, got {args.settle_s:g}')
+    controllers = ('conventional', 'two_dof') if args.controller == 'both' \
+        else (args.controller,)
+    checks = []
+    print(f"{'controller':<14}{'w rad/s':>9}{'axis':>5}{'gain dB':>10}{'analytic':>10}"
+          f"{'diff':>8}{'phase deg':>11}{'analytic':>10}{'diff':>8}  ok")
+    for controller in controllers:
+        measured = measure_velocity_response(config, controller, w, settle_s=args.settle_s)
+        chk = check_sweep(config, measured)
+        checks.append(chk)
+        ok = chk.within_tolerance
+        for j in np.argsort(w, kind='stable'):
+            print(f'{controller:<14}{w[j]:>9.3g}{measured.axes[j]:>5}'
+                  f'{measured.gain_db[j]:>10.3f}{chk.analytic.gain_db[j]:>10.3f}'
+                  f'{chk.gain_error_db[j]:>8.3f}{measured.phase_deg[j]:>11.2f}'
+                  f'{chk.analytic.phase_deg[j]:>10.2f}{chk.phase_error_deg[j]:>8.2f}'
+                  f'  {"yes" if ok[j] else "NO"}')
+    tol = f'{checks[0].gain_tolerance_db:g} dB / {checks[0].phase_tolerance_deg:g} deg'
+    failed = sum(int(np.sum(~c.within_tolerance)) for c in checks)
+    print(f'{sum(c.measured.frequencies_rad_s.size for c in checks) - failed} of'
+          f' {sum(c.measured.frequencies_rad_s.size for c in checks)} points within {tol}'
+          ' of the analytic closed loop (SPEC section 9)')
+    if out is not None:
+        from .plot import plot_sweep
+        span = np.logspace(np.log10(w.min() / 3.0), np.log10(w.max() * 3.0), 300)
+        design = loop_design(config, frequencies_rad_s=span)
+        print(f'chisel sweep: -> {plot_sweep(checks, design, out)}')
+    if args.check and failed:
+        import sys
+        print(f'chisel sweep: check failed: {failed} point(s) outside {tol}', file=sys.stderr)
+        return 1
+    return 0
+
+
+def register(sub):
+    """Add this module's subcommands to the ``chisel`` parser's subparsers."""
+    from .sweep import DEFAULT_FREQUENCIES_RAD_S
+
+    p = sub.add_parser('plot', help="the paper's six panels (Fig 13/14) of a bag, or two overlaid")
+    p.add_argument('bags', nargs='+', metavar='BAG',
+                   help='one bag, or two (e.g. conventional then two_dof) to overlay')
+    p.add_argument('-o', '--output', required=True, metavar='FIG.png', help='PNG to write')
+    p.add_argument('--axis', choices=('x', 'y', 'z'), default=None,
+                   help='axis to draw (default: the chiseling axis recorded in the bag)')
+    p.add_argument('--labels', nargs='+', default=None, metavar='NAME',
+                   help='legend names of the bags (default: their controllers)')
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser('bode', help='open-loop margins and crossovers (Fig 11), closed loops')
+    p.add_argument('--config', default=DEFAULT_CONFIG,
+                   help='ROS 2 parameter file (default: %(default)s)')
+    p.add_argument('--axis', choices=('x', 'y', 'z'), default=None,
+                   help='axis (default: the chiseling axis of the config)')
+    p.add_argument('-o', '--output', default=None, metavar='FIG.png',
+                   help='also draw the Bode diagrams to this PNG')
+    p.set_defaults(func=cmd_bode)
+
+    p = sub.add_parser('sweep', help='measured vs analytic closed-loop response in air')
+    p.add_argument('--config', default=DEFAULT_CONFIG,
+                   help='ROS 2 parameter file (default: %(default)s)')
+    p.add_argument('--controller', choices=('both', 'two_dof', 'conventional'), default='both')
+    p.add_argument('--frequencies', type=float, nargs='+', default=None, metavar='W',
+                   help='frequencies [rad/s] (default: '
+                   + ' '.join(f'{w:g}' for w in DEFAULT_FREQUENCIES_RAD_S)
+                   + '; the lowest sets the run length: 0.1 rad/s takes about a minute)')
+    p.add_argument('--settle-s', type=float, default=5.0,
+                   help='simulated time before the fit window [s] (default: %(default)s)')
+    p.add_argument('-o', '--output', default=None, metavar='FIG.png', help='PNG to write')
+    p.add_argument('--check', action='store_true',
+                   help='exit 1 if a point is off by more than 0.5 dB or 5 deg')
+    p.set_defaults(func=cmd_sweep)

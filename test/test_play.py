@@ -1,0 +1,141 @@
+"""``chisel play`` over real DDS: a separate process publishes, this one subscribes raw."""
+
+import os
+import re
+import random
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+WORKSPACE = Path(__file__).resolve().parents[1]
+BAG_SECONDS = 1.5
+
+
+@pytest.fixture(scope='module')
+def dds_env():
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(random.randint(100, 199))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    return env
+
+
+@pytest.fixture(scope='module')
+def sim_bag(tmp_path_factory):
+    from chisel_bringup.config import load_config
+    from chisel_bringup.simulator import simulate_to_bag
+    from chisel_force_sensor.scenario import Scenario
+
+    config = load_config(WORKSPACE / 'config' / 'chisel.yaml')
+    wrench = Scenario.from_yaml(WORKSPACE / 'config' / 'scenarios' / 'default.yaml').samples(
+        0.001)[:int(BAG_SECONDS * 1000)]
+    bag = tmp_path_factory.mktemp('play') / 'bag'
+    simulate_to_bag(config, wrench, bag)
+    return bag
+
+
+class RawListener:
+    """Subscribes serialized to the given topics in a spinning thread."""
+
+    def __init__(self, topics_and_types):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('play_listener', context=self.context)
+        self.received = {t: [] for t, _ in topics_and_types}
+        qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        for topic, cls in topics_and_types:
+            self.node.create_subscription(
+                cls, topic, lambda data, t=topic: self.received[t].append(
+                    (time.monotonic(), bytes(data))), qos, raw=True)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.running = True
+        self.thread.start()
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        import rclpy
+        self.running = False
+        self.thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def run_play(env, bag, *args, timeout=60):
+    return subprocess.run([sys.executable, '-m', 'chisel_bringup.cli', 'play', str(bag),
+                           '--wait-for-subscribers', '1', *args],
+                          env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def expected_messages(bag, topic):
+    from chisel_bringup.bag import read_messages
+    return [m.data for m in read_messages(bag, topics=[topic])]
+
+
+@pytest.mark.parametrize('rate', [1.0, 2.0])
+def test_play_publishes_every_message_with_its_timing(dds_env, sim_bag, rate):
+    from sensor_msgs.msg import JointState
+    from geometry_msgs.msg import WrenchStamped
+
+    topics = [('/chisel/drive/command', JointState), ('/chisel/force_sensor/wrench', WrenchStamped)]
+    listener = RawListener(topics)
+    try:
+        result = run_play(dds_env, sim_bag, '--rate', str(rate), '--topics',
+                          *[t for t, _ in topics])
+        time.sleep(0.5)
+    finally:
+        listener.close()
+    assert result.returncode == 0, result.stderr
+    for topic, _ in topics:
+        got = listener.received[topic]
+        assert [data for _, data in got] == expected_messages(sim_bag, topic), topic
+    # The playback's own duration (first to last publish) is what --rate sets;
+    # receive times in a Python executor arrive in batches and are too noisy.
+    match = re.search(r'in ([0-9.]+) s \(bag span ([0-9.]+) s', result.stdout)
+    wall, span = float(match.group(1)), float(match.group(2))
+    assert span == pytest.approx(BAG_SECONDS - 0.001, abs=1e-9)
+    assert wall == pytest.approx(span / rate, rel=0.05)
+    received = listener.received[topics[0][0]]
+    assert received[-1][0] - received[0][0] > 0.5 * span / rate  # not dumped at once
+
+
+def test_remap_and_clock(dds_env, sim_bag):
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    listener = RawListener([('/replayed/command', JointState), ('/clock', Clock)])
+    try:
+        result = run_play(dds_env, sim_bag, '--rate', '4', '--topics', '/chisel/drive/command',
+                          '--remap', '/chisel/drive/command:=/replayed/command', '--clock', '200')
+        time.sleep(0.5)
+    finally:
+        listener.close()
+    assert result.returncode == 0, result.stderr
+    assert len(listener.received['/replayed/command']) == int(BAG_SECONDS * 1000)
+    from rclpy.serialization import deserialize_message
+    clocks = [deserialize_message(d, Clock).clock for _, d in listener.received['/clock']]
+    times = [c.sec + c.nanosec * 1e-9 for c in clocks]
+    assert len(times) > 10 and times == sorted(times)
+    assert 0.0 <= times[0] < 0.1 and times[-1] <= BAG_SECONDS
+
+
+def test_unknown_topic_is_a_one_line_error(dds_env, sim_bag):
+    result = subprocess.run([sys.executable, '-m', 'chisel_bringup.cli', 'play', str(sim_bag),
+                             '--topics', '/nope'], env=dds_env, capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.strip().count('\n') == 0 and '/nope' in result.stderr
