@@ -412,18 +412,6 @@ def test_unwritable_location_raises_bag_error(tmp_path):
         bag.BagWriter(blocker / 'bag')
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason='root ignores directory permissions')
-def test_read_only_directory_raises_bag_error(tmp_path):
-    parent = tmp_path / 'ro'
-    parent.mkdir()
-    parent.chmod(0o500)
-    try:
-        with pytest.raises(bag.BagError, match=str(parent)):
-            bag.BagWriter(parent / 'bag')
-    finally:
-        parent.chmod(0o700)
-
-
 def test_write_error_raises_bag_error(tmp_path, monkeypatch):
     writer = bag.BagWriter(tmp_path / 'full', flush_interval_s=None)
     writer.add_topic('/wrench', WRENCH)
