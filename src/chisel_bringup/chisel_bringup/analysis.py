@@ -74,13 +74,30 @@ def _dead_band(run):
     return float(run.meta.get('dead_band_n', 30.0))
 
 
+def _blow_bounds(run):
+    """``[(start_k, end_k), ...]`` of the blows the model detected (``blow_peak_n > 0`` at the end).
+
+    A blow starts at the first sample at or above ``F_d`` after the previous
+    blow ended: with the hysteresis the force may dip below ``F_d`` (but not
+    below ``F_d - h``) inside one blow, so the last rising edge is not the start.
+    """
+    above = run.wrench[:, _chiseling_axis(run)] >= _dead_band(run)
+    bounds = []
+    previous_end = -1
+    for k in np.nonzero(run.blow_peak_n > 0.0)[0]:
+        rising = np.nonzero(above[previous_end + 1:k + 1])[0]
+        start = previous_end + 1 + int(rising[0]) if rising.size else int(k)
+        bounds.append((start, int(k)))
+        previous_end = k
+    return bounds
+
+
 def phase_labels(run):
     """Phase name per sample (array of str), see the module docstring."""
-    ax = _chiseling_axis(run)
     n = run.num_samples
     labels = np.where(run.contact, 'contact', 'movement').astype('<U11')
-    above = np.nonzero(run.wrench[:, ax] >= _dead_band(run))[0]
-    first_blow = above[0] if above.size else n
+    bounds = _blow_bounds(run)
+    first_blow = bounds[0][0] if bounds else n
     split = np.nonzero(run.split)[0]
     split_k = split[0] if split.size else n
     labels[first_blow:split_k] = 'chiseling'
@@ -96,19 +113,11 @@ def find_events(run):
     onsets = np.nonzero(np.diff(contact, prepend=0) == 1)[0]
     contacts = [{'time_s': float(t[k]), 'position_m': float(run.drive_position_m[k, ax])}
                 for k in onsets]
-    blows = []
-    dead_band = _dead_band(run)
-    ends = np.nonzero(run.blow_peak_n > 0.0)[0]
     z = run.supported_position_m
-    above = run.wrench[:, ax] >= dead_band
-    for k in ends:
-        start = k
-        while start > 0 and not (above[start] and not above[start - 1]):
-            start -= 1
-        after = z[k]
-        before = z[k - 1] if k > 0 else z[k]
-        blows.append({'start_s': float(t[start]), 'end_s': float(t[k]),
-                      'peak_n': float(run.blow_peak_n[k]), 'advance_m': float(after - before)})
+    blows = [{'start_s': float(t[start]), 'end_s': float(t[k]),
+              'peak_n': float(run.blow_peak_n[k]),
+              'advance_m': float(z[k] - (z[k - 1] if k > 0 else z[k]))}
+             for start, k in _blow_bounds(run)]
     split = np.nonzero(run.split)[0]
     return Events(contacts, blows, float(t[split[0]]) if split.size else None)
 
@@ -117,6 +126,8 @@ def error_figures(run, mask=None):
     """:class:`ErrorFigures` of the samples selected by ``mask`` (default: all)."""
     if mask is None:
         mask = np.ones(run.num_samples, dtype=bool)
+    if not np.any(mask):
+        raise ValueError('error_figures: the mask selects no sample')
     ex = np.abs(run.reference_position_m[mask] - run.drive_position_m[mask])
     ev = np.abs(run.reference_velocity_m_s[mask] - run.drive_velocity_m_s[mask])
     dt = float(np.median(np.diff(run.t_ns))) * 1e-9 if run.num_samples > 1 else 0.0
@@ -158,7 +169,8 @@ def compare(first, second, axis=None):
     -------
     dict
         ``{phase: {'position_rms_ratio': r, 'velocity_rms_ratio': r}}`` for the
-        phases both runs have. A ratio below 1 means ``second`` tracks better.
+        phases both runs have. A ratio below 1 means ``second`` tracks better;
+        None where ``first`` has no error at all.
     """
     axis = axis or first.chiseling_axis
     out = {}
@@ -174,4 +186,6 @@ def compare(first, second, axis=None):
 
 
 def _ratio(num, den):
-    return float(num / den) if den > 0.0 else float('inf') if num > 0.0 else 1.0
+    # None where the first run has no error at all (a ratio would be infinite;
+    # JSON has no Infinity).
+    return float(num / den) if den > 0.0 else (None if num > 0.0 else 1.0)

@@ -41,6 +41,8 @@ def cmd_plot(args):
     from .plot import plot_run
     from .run_data import read_run
 
+    if len(args.bags) > 2:
+        raise _user_error(f'plot takes one or two bags, got {len(args.bags)}')
     out = _output(args.output)
     runs = []
     for path in args.bags:
@@ -145,8 +147,6 @@ def cmd_sweep(args):
 
 def register(sub):
     """Add this module's subcommands to the ``chisel`` parser's subparsers."""
-    from .sweep import DEFAULT_FREQUENCIES_RAD_S
-
     p = sub.add_parser('plot', help="the paper's six panels (Fig 13/14) of a bag, or two overlaid")
     p.add_argument('bags', nargs='+', metavar='BAG',
                    help='one bag, or two (e.g. conventional then two_dof) to overlay')
@@ -171,9 +171,8 @@ def register(sub):
                    help='ROS 2 parameter file (default: %(default)s)')
     p.add_argument('--controller', choices=('both', 'two_dof', 'conventional'), default='both')
     p.add_argument('--frequencies', type=float, nargs='+', default=None, metavar='W',
-                   help='frequencies [rad/s] (default: '
-                   + ' '.join(f'{w:g}' for w in DEFAULT_FREQUENCIES_RAD_S)
-                   + '; the lowest sets the run length: 0.1 rad/s takes about a minute)')
+                   help='frequencies [rad/s] (default: 0.1 0.2 0.5 1 2 5 10 20 30, about 25 s;'
+                   ' the lowest sets the run length)')
     p.add_argument('--settle-s', type=float, default=5.0,
                    help='simulated time before the fit window [s] (default: %(default)s)')
     p.add_argument('-o', '--output', default=None, metavar='FIG.png', help='PNG to write')

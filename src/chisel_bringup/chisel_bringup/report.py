@@ -44,9 +44,9 @@ def format_comparison(first, second, axis=None):
         if phase not in ratios:
             continue
         fa, fb = first.figures[phase], second.figures[phase]
-        r = ratios[phase]
+        r = {k: ('     n/a' if v is None else f'{v:>8.3f}') for k, v in ratios[phase].items()}
         lines.append(f'{phase:<12}{fa.position_rms_m[axis] * 1e3:>16.4f}'
-                     f'{fb.position_rms_m[axis] * 1e3:>16.4f}{r["position_rms_ratio"]:>8.3f}'
+                     f'{fb.position_rms_m[axis] * 1e3:>16.4f}{r["position_rms_ratio"]}'
                      f'{fa.velocity_rms_m_s[axis] * 1e3:>16.3f}'
-                     f'{fb.velocity_rms_m_s[axis] * 1e3:>16.3f}{r["velocity_rms_ratio"]:>8.3f}')
+                     f'{fb.velocity_rms_m_s[axis] * 1e3:>16.3f}{r["velocity_rms_ratio"]}')
     return '\n'.join(lines)

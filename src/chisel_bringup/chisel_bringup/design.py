@@ -1,0 +1,276 @@
+"""Frequency-domain design of the 2 DOF loop (paper section 7, Fig 11), with python-control.
+
+Computing only (no matplotlib); ``chisel bode`` prints the margins and
+:func:`chisel_bringup.plot.plot_bode` draws a :class:`LoopDesign`.
+
+* Open loops of the position feedback: ``P_Dx C`` (with the phase lead, Eq 18)
+  and ``P_Dx k`` (the lead replaced by its gain ``k``), ``P_Dx = K_m/(s (T_m s + 1))``
+  (Eq 8); their gain and phase margins and crossover frequencies.
+* Closed loops in air, force -> drive velocity, built from the block diagrams
+  (Fig 2 and Fig 12) with :func:`control.interconnect`, not from the closed-form
+  expressions: ``s G_conv``, ``s G_2dof`` and the ideal ``s P_V``. They must
+  equal the SPEC section 2 formulas
+  (:func:`chisel_bringup.sweep.analytic_velocity_response`) to rounding; the
+  tests check that.
+* :func:`check_sweep` compares a measured :class:`~chisel_bringup.sweep.FrequencyResponse`
+  with these closed loops (per point, on the axis it was measured on) against
+  the SPEC section 9 tolerances (0.5 dB, 5 degrees).
+
+Everything is continuous time. The 1 kHz loop adds about one period of lag
+(see ``sweep.measure_velocity_response``), which moves the phase margin by
+``w_c dt`` (0.23 degrees at 4 rad/s) and makes the gain margin finite at
+hundreds of rad/s; neither matters for this design.
+"""
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from chisel_common.topics import AXES
+
+from .sweep import FrequencyResponse
+
+__all__ = ['StabilityMargins', 'LoopDesign', 'SweepCheck', 'loop_design',
+           'closed_loop_velocity', 'check_sweep', 'DEFAULT_DESIGN_FREQUENCIES_RAD_S',
+           'GAIN_TOLERANCE_DB', 'PHASE_TOLERANCE_DEG']
+
+#: Frequency grid of :func:`loop_design` [rad/s]: Fig 11's range and beyond 1/T_m.
+DEFAULT_DESIGN_FREQUENCIES_RAD_S = np.logspace(-2, 3, 501)
+
+#: SPEC section 9: the measured closed loop must match the analytic one this closely.
+GAIN_TOLERANCE_DB = 0.5
+PHASE_TOLERANCE_DEG = 5.0
+
+CLOSED_LOOPS = ('virtual_model', 'conventional', 'two_dof')
+
+
+@dataclass(frozen=True)
+class StabilityMargins:
+    """Gain and phase margins of an open loop ``L`` (unity negative feedback).
+
+    ``gain_margin`` is a factor (``inf`` when the phase never reaches -180
+    degrees, as for ``P_Dx C``); ``phase_crossover_rad_s`` is then ``nan``.
+    """
+
+    gain_margin: float
+    phase_margin_deg: float
+    gain_crossover_rad_s: float      # |L(j w)| = 1
+    phase_crossover_rad_s: float     # arg L(j w) = -180 deg
+    stability_margin: float          # min |1 + L(j w)|
+    stability_margin_rad_s: float
+
+    @property
+    def gain_margin_db(self):
+        """Gain margin in dB (``inf`` if unbounded)."""
+        return float(20.0 * np.log10(self.gain_margin))
+
+    @classmethod
+    def of(cls, open_loop):
+        """Margins of ``open_loop`` by :func:`control.stability_margins`."""
+        gm, pm, sm, wpc, wgc, wms = control.stability_margins(open_loop)
+        return cls(float(gm), float(pm), float(wgc), float(wpc), float(sm), float(wms))
+
+
+@dataclass(frozen=True)
+class LoopDesign:
+    """The loop design of one axis: transfer functions, margins and responses.
+
+    Responses are complex arrays over ``frequencies_rad_s``.
+    ``velocity_responses`` holds, as :class:`~chisel_bringup.sweep.FrequencyResponse`
+    ``v / F`` [(m/s)/N] in air, ``'virtual_model'`` (``s P_V``, what the drive
+    should do), ``'conventional'`` (``s G_conv``) and ``'two_dof'`` (``s G_2dof``).
+    """
+
+    axis: str
+    frequencies_rad_s: np.ndarray
+    drive_position: control.TransferFunction      # P_Dx
+    phase_lead: control.TransferFunction          # C
+    open_loop: control.TransferFunction           # P_Dx C
+    open_loop_gain_only: control.TransferFunction  # P_Dx k
+    margins: StabilityMargins
+    margins_gain_only: StabilityMargins
+    open_loop_response: np.ndarray
+    open_loop_gain_only_response: np.ndarray
+    phase_lead_response: np.ndarray
+    closed_loops: dict                            # name -> control.StateSpace, F -> v_d
+    velocity_responses: dict                      # name -> FrequencyResponse
+    parameters: dict                              # the block parameters used, SI units
+
+    def summary(self):
+        """Margins and crossovers as a JSON-ready dict."""
+        def m(x):
+            return {'gain_margin_db': x.gain_margin_db,
+                    'phase_margin_deg': x.phase_margin_deg,
+                    'gain_crossover_rad_s': x.gain_crossover_rad_s,
+                    'phase_crossover_rad_s': x.phase_crossover_rad_s}
+        return {'axis': self.axis, 'with_phase_lead': m(self.margins),
+                'gain_only': m(self.margins_gain_only)}
+
+
+@dataclass(frozen=True)
+class SweepCheck:
+    """A measured closed-loop response against the analytic one, point by point."""
+
+    measured: FrequencyResponse
+    analytic: FrequencyResponse       # at each point's own axis
+    gain_error_db: np.ndarray         # measured - analytic
+    phase_error_deg: np.ndarray       # wrapped to (-180, 180]
+    gain_tolerance_db: float
+    phase_tolerance_deg: float
+
+    @property
+    def within_tolerance(self):
+        """Per point: both deviations inside the tolerances."""
+        return (np.abs(self.gain_error_db) <= self.gain_tolerance_db) \
+            & (np.abs(self.phase_error_deg) <= self.phase_tolerance_deg)
+
+    @property
+    def passed(self):
+        """Every point inside the tolerances."""
+        return bool(np.all(self.within_tolerance))
+
+
+def _axis_index(config, axis):
+    axis = axis or config['virtual_model']['chiseling_axis']
+    if axis not in AXES:
+        raise ValueError(f'axis must be one of {AXES}, got {axis!r}')
+    return axis, AXES.index(axis)
+
+
+def _blocks(config, axis):
+    """The blocks of one axis as python-control systems with named signals."""
+    axis, i = _axis_index(config, axis)
+    drive, model, adm = config['drive_sim'], config['virtual_model'], config['admittance']
+    tm, km = drive['time_constant_s'][i], drive['gain'][i]
+    w_f = model['low_pass.cutoff_rad_s']
+    m, c = model['air.mass_kg'], model['air.damping_ns_m']
+    k, alpha, t = (adm['phase_lead.gain_per_s'], adm['phase_lead.alpha'],
+                   adm['phase_lead.time_constant_s'])
+    return axis, {
+        # Eq 8: state (x, v), both measured.
+        'drive': control.ss([[0.0, 1.0], [0.0, -1.0 / tm]], [[0.0], [km / tm]],
+                            np.eye(2), np.zeros((2, 1)),
+                            inputs='u', outputs=['x_d', 'v_d'], name='drive'),
+        # Eq 17.
+        'low_pass': control.ss([[-w_f]], [[w_f]], [[1.0]], [[0.0]],
+                               inputs='F', outputs='F_v', name='low_pass'),
+        # Eq 12 (air, Table 1 (b)): the proper model on the raw force gives the
+        # reference; on F_v it is the conventional command. In air the modified
+        # model (Eq 19) is the same system.
+        'reference': control.ss([[0.0, 1.0], [0.0, -c / m]], [[0.0], [1.0 / m]],
+                                np.eye(2), np.zeros((2, 1)),
+                                inputs='F', outputs=['x_ref', 'v_ref'], name='reference'),
+        'feedforward': control.ss([[0.0, 1.0], [0.0, -c / m]], [[0.0], [1.0 / m]],
+                                  np.eye(2), np.zeros((2, 1)),
+                                  inputs='F_v', outputs=['x_ff', 'v_ff'], name='feedforward'),
+        # Eq 18.
+        'phase_lead': control.tf([k * alpha * t, k], [t, 1.0],
+                                 inputs='e', outputs='u_fb', name='phase_lead'),
+        'params': {'drive.time_constant_s': tm, 'drive.gain': km,
+                   'low_pass.cutoff_rad_s': w_f, 'air.mass_kg': m, 'air.damping_ns_m': c,
+                   'phase_lead.gain_per_s': k, 'phase_lead.alpha': alpha,
+                   'phase_lead.time_constant_s': t},
+    }
+
+
+def closed_loop_velocity(config, controller, axis=None):
+    """Force -> drive velocity in air of one controller, from its block diagram.
+
+    Parameters
+    ----------
+    config : dict
+        From :func:`chisel_bringup.config.load_config`.
+    controller : {'two_dof', 'conventional', 'virtual_model'}
+        ``'virtual_model'`` is the ideal: the reference ``v[P_V(F)]`` itself.
+    axis : str, optional
+        Default: the chiseling axis.
+
+    Returns
+    -------
+    control.StateSpace
+        Input ``F`` [N], output ``v_d`` [m/s] (``v_ref`` for the virtual model).
+    """
+    _, b = _blocks(config, axis)
+    if controller == 'virtual_model':
+        return control.interconnect([b['reference']], inputs='F', outputs='v_ref',
+                                    check_unused=False)
+    if controller == 'conventional':
+        # Fig 2: u = v[P_V(F_v)].
+        link = control.summing_junction(inputs=['v_ff'], output='u', name='u_sum')
+        return control.interconnect([b['low_pass'], b['feedforward'], link, b['drive']],
+                                    inputs='F', outputs='v_d', check_unused=False)
+    if controller == 'two_dof':
+        # Fig 12: u = v[P~_V(F_v)] + C (x[P_V(F)] - x_d).
+        err = control.summing_junction(inputs=['x_ref', '-x_d'], output='e', name='e_sum')
+        cmd = control.summing_junction(inputs=['v_ff', 'u_fb'], output='u', name='u_sum')
+        return control.interconnect(
+            [b['low_pass'], b['reference'], b['feedforward'], err, b['phase_lead'], cmd,
+             b['drive']], inputs='F', outputs='v_d', check_unused=False)
+    raise ValueError("controller must be 'two_dof', 'conventional' or 'virtual_model',"
+                     f' got {controller!r}')
+
+
+def _response(system, frequencies_rad_s):
+    # Direct evaluation at s = j w (no polynomial fitting, no unwrapping).
+    return np.asarray(system(1j * np.asarray(frequencies_rad_s, dtype=float)),
+                      dtype=complex).reshape(-1)
+
+
+def loop_design(config, axis=None, frequencies_rad_s=None):
+    """The Fig 11 design of one axis with the configured parameters.
+
+    Parameters
+    ----------
+    config : dict
+        From :func:`chisel_bringup.config.load_config`.
+    axis : str, optional
+        Default: the chiseling axis.
+    frequencies_rad_s : array_like, optional
+        Default :data:`DEFAULT_DESIGN_FREQUENCIES_RAD_S`.
+
+    Returns
+    -------
+    LoopDesign
+    """
+    axis, b = _blocks(config, axis)
+    w = np.asarray(DEFAULT_DESIGN_FREQUENCIES_RAD_S if frequencies_rad_s is None
+                   else frequencies_rad_s, dtype=float)
+    if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)) or np.any(w <= 0.0):
+        raise ValueError('frequencies_rad_s must be a non-empty 1-D array of positive numbers')
+    p = b['params']
+    p_dx = control.tf([p['drive.gain']], [p['drive.time_constant_s'], 1.0, 0.0])
+    lead = control.tf(b['phase_lead'].num[0][0], b['phase_lead'].den[0][0])
+    open_loop = p_dx * lead
+    gain_only = p_dx * p['phase_lead.gain_per_s']
+    closed = {name: closed_loop_velocity(config, name, axis) for name in CLOSED_LOOPS}
+    responses = {name: FrequencyResponse(name, w, (axis,) * w.size, _response(sys, w))
+                 for name, sys in closed.items()}
+    return LoopDesign(axis, w, p_dx, lead, open_loop, gain_only,
+                      StabilityMargins.of(open_loop), StabilityMargins.of(gain_only),
+                      _response(open_loop, w), _response(gain_only, w), _response(lead, w),
+                      closed, responses, dict(p))
+
+
+def check_sweep(config, measured, gain_tolerance_db=GAIN_TOLERANCE_DB,
+                phase_tolerance_deg=PHASE_TOLERANCE_DEG):
+    """Compare a measured response with the block-diagram closed loop, point by point.
+
+    Each point is compared with the closed loop of the axis it was measured on
+    (``measured.axes``): the drives' time constants differ per axis.
+
+    Returns
+    -------
+    SweepCheck
+    """
+    w = np.asarray(measured.frequencies_rad_s, dtype=float)
+    analytic = np.zeros(w.size, dtype=complex)
+    for axis in sorted(set(measured.axes)):
+        idx = [j for j, a in enumerate(measured.axes) if a == axis]
+        analytic[idx] = _response(closed_loop_velocity(config, measured.controller, axis),
+                                  w[idx])
+    ratio = np.asarray(measured.response) / analytic
+    return SweepCheck(measured, FrequencyResponse(measured.controller, w, tuple(measured.axes),
+                                                  analytic),
+                      20.0 * np.log10(np.abs(ratio)), np.degrees(np.angle(ratio)),
+                      float(gain_tolerance_db), float(phase_tolerance_deg))

@@ -1,0 +1,133 @@
+"""design: margins against an independent calculation; block diagrams against SPEC formulas."""
+
+import numpy as np
+import pytest
+
+from chisel_bringup.config import load_config
+from chisel_bringup.design import check_sweep, closed_loop_velocity, loop_design
+from chisel_bringup.sweep import FrequencyResponse, analytic_velocity_response
+
+from conftest import CONFIG
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config(CONFIG)
+
+
+@pytest.fixture(scope='module')
+def design(config):
+    return loop_design(config)
+
+
+def _params(config, axis='y'):
+    i = 'xyz'.index(axis)
+    adm = config['admittance']
+    return (config['drive_sim']['time_constant_s'][i], config['drive_sim']['gain'][i],
+            adm['phase_lead.gain_per_s'], adm['phase_lead.alpha'],
+            adm['phase_lead.time_constant_s'])
+
+
+def _crossover(coefficients_in_u):
+    """The one positive real root u = w^2 of a polynomial in u, as w."""
+    roots = np.roots(coefficients_in_u)
+    real = roots[(np.abs(roots.imag) < 1e-9 * np.abs(roots)) & (roots.real > 0)].real
+    assert real.size == 1, roots
+    return float(np.sqrt(real[0]))
+
+
+def test_crossover_and_phase_margin_with_the_phase_lead(config, design):
+    tm, km, k, alpha, t = _params(config)
+    # |K_m C(jw) / (jw (T_m jw + 1))| = 1, squared, with u = w^2:
+    # T_m^2 T^2 u^3 + (T_m^2 + T^2) u^2 + (1 - (K_m k alpha T)^2) u - (K_m k)^2 = 0.
+    wc = _crossover([tm**2 * t**2, tm**2 + t**2, 1.0 - (km * k * alpha * t)**2, -(km * k)**2])
+    phase = -90.0 + np.degrees(-np.arctan(tm * wc) + np.arctan(alpha * t * wc)
+                               - np.arctan(t * wc))
+    assert design.margins.gain_crossover_rad_s == pytest.approx(wc, rel=1e-6)
+    assert design.margins.phase_margin_deg == pytest.approx(180.0 + phase, abs=1e-5)
+    # The paper's values: about 4.07 rad/s and 97.3 degrees.
+    assert wc == pytest.approx(4.072, abs=1e-3)
+    assert 180.0 + phase == pytest.approx(97.34, abs=0.01)
+
+
+def test_crossover_and_phase_margin_with_the_gain_only(config, design):
+    tm, km, k, _, _ = _params(config)
+    # |K_m k / (jw (T_m jw + 1))| = 1:  T_m^2 u^2 + u - (K_m k)^2 = 0.
+    wc = _crossover([tm**2, 1.0, -(km * k)**2])
+    assert design.margins_gain_only.gain_crossover_rad_s == pytest.approx(wc, rel=1e-6)
+    assert design.margins_gain_only.phase_margin_deg == pytest.approx(
+        90.0 - np.degrees(np.arctan(tm * wc)), abs=1e-5)
+    # The lead raises the crossover (the loop's bandwidth) and the phase margin.
+    assert design.margins.gain_crossover_rad_s > 1.3 * wc
+    assert design.margins.phase_margin_deg > design.margins_gain_only.phase_margin_deg
+
+
+def test_gain_margin_is_infinite(config, design):
+    # The phase -90 - atan(T_m w) + atan(alpha T w) - atan(T w) stays above -180
+    # for every w (alpha > 1, atan(T_m w) < 90): no phase crossover.
+    tm, _, _, alpha, t = _params(config)
+    w = np.logspace(-3, 7, 2000)
+    phase = -90.0 + np.degrees(-np.arctan(tm * w) + np.arctan(alpha * t * w) - np.arctan(t * w))
+    assert np.all(phase > -180.0)
+    for m in (design.margins, design.margins_gain_only):
+        assert m.gain_margin == np.inf and np.isnan(m.phase_crossover_rad_s)
+
+
+def test_open_loop_responses_are_the_products(config, design):
+    tm, km, k, alpha, t = _params(config)
+    s = 1j * design.frequencies_rad_s
+    p_dx = km / (s * (tm * s + 1.0))
+    c = k * (1.0 + alpha * t * s) / (1.0 + t * s)
+    np.testing.assert_allclose(design.open_loop_response, p_dx * c, rtol=1e-12)
+    np.testing.assert_allclose(design.open_loop_gain_only_response, p_dx * k, rtol=1e-12)
+    np.testing.assert_allclose(design.phase_lead_response, c, rtol=1e-12)
+
+
+@pytest.mark.parametrize('axis', ['x', 'y', 'z'])
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+def test_block_diagrams_equal_the_spec_formulas(config, controller, axis):
+    # control.interconnect of Fig 2 / Fig 12 against the closed forms of SPEC section 2.
+    w = np.logspace(-2, 3, 301)
+    d = loop_design(config, axis=axis, frequencies_rad_s=w)
+    expected = analytic_velocity_response(config, controller, w, axis)
+    np.testing.assert_allclose(d.velocity_responses[controller].response, expected, rtol=1e-9)
+
+
+def test_virtual_model_response_is_one_over_m_s_plus_c(config, design):
+    m = config['virtual_model']['air.mass_kg']
+    c = config['virtual_model']['air.damping_ns_m']
+    s = 1j * design.frequencies_rad_s
+    np.testing.assert_allclose(design.velocity_responses['virtual_model'].response,
+                               1.0 / (m * s + c), rtol=1e-9)
+
+
+def test_check_sweep_compares_each_point_on_its_own_axis(config):
+    w = np.array([1.0, 10.0, 30.0])
+    axes = ('x', 'y', 'z')
+    exact = np.array([analytic_velocity_response(config, 'two_dof', [wi], a)[0]
+                      for wi, a in zip(w, axes)])
+    chk = check_sweep(config, FrequencyResponse('two_dof', w, axes, exact))
+    assert chk.passed
+    np.testing.assert_allclose(chk.gain_error_db, 0.0, atol=1e-9)
+    np.testing.assert_allclose(chk.phase_error_deg, 0.0, atol=1e-9)
+    # 0.6 dB too high at one point, 6 degrees late at another: both fail.
+    off = exact.copy()
+    off[0] *= 10 ** (0.6 / 20)
+    off[2] *= np.exp(-1j * np.radians(6.0))
+    chk = check_sweep(config, FrequencyResponse('two_dof', w, axes, off))
+    assert not chk.passed
+    assert chk.within_tolerance.tolist() == [False, True, False]
+    assert chk.gain_error_db[0] == pytest.approx(0.6)
+    assert chk.phase_error_deg[2] == pytest.approx(-6.0)
+    # The z drive is slower than y: compared on y, the z point would be off by ~1.4 deg.
+    y_only = analytic_velocity_response(config, 'two_dof', [30.0], 'y')[0]
+    assert abs(np.degrees(np.angle(exact[2] / y_only))) > 1.0
+
+
+def test_bad_arguments(config):
+    with pytest.raises(ValueError, match='frequencies_rad_s'):
+        loop_design(config, frequencies_rad_s=[1.0, -2.0])
+    with pytest.raises(ValueError, match='axis'):
+        loop_design(config, axis='w')
+    with pytest.raises(ValueError, match='controller'):
+        closed_loop_velocity(config, 'pid')
