@@ -17,7 +17,7 @@
 
 /chisel/virtual_model:
   ros__parameters:
-    chiseling_axis: y
+    chiseling_axis: 'y'             # quoted: YAML 1.1 (rcl) reads a bare y as true
     low_pass:
       cutoff_rad_s: 10.0           # w_f, Eq 17
     contact:                       # Table 1 (a), contacting hard tissue

@@ -1,0 +1,332 @@
+"""Run the four-node graph and the recorder as processes, supervised (``chisel graph``).
+
+Executables are resolved exactly as ``ros2 run`` does, through the ament index:
+``get_package_prefix(pkg) + '/lib/<pkg>/<exe>'``. Each process gets
+``--ros-args --params-file CONFIG --params-file OVERRIDES``; the generated
+``OVERRIDES`` file holds the run's settings (timing mode, controller, sim time,
+``max_steps``, barrier) in node-specific sections, because rcl gives a
+node's own section of a parameter file precedence over ``-p`` arguments.
+
+lockstep
+    The drive starts the clock once every endpoint (recorder included) is
+    matched; the recorder exits by itself once every signal topic holds
+    ``max_steps`` messages; then the nodes are stopped.
+realtime
+    The sensor starts sampling once the graph is discovered; the recorder
+    exits after the scenario's last sample (plus a short linger); then the
+    nodes are stopped.
+
+Stopping is SIGINT, a wait, then SIGKILL. A process that dies before the end
+is an error naming it.
+"""
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import time
+
+import yaml
+
+from chisel_common.ros import format_endpoints, graph_endpoints
+from chisel_common.topics import GRAPH_TOPICS
+
+from .config import load_config
+
+__all__ = ['GraphError', 'GraphResult', 'NODES', 'executable', 'run_graph', 'summarize']
+
+#: (package, executable, node name) in start order; the recorder first, so it
+#: is matched by the time the data flows.
+NODES = (
+    ('chisel_bringup', 'recorder', 'recorder'),
+    ('chisel_virtual_model', 'virtual_model', 'virtual_model'),
+    ('chisel_admittance', 'admittance', 'admittance'),
+    ('chisel_force_sensor', 'force_sensor', 'force_sensor'),
+    ('chisel_drive_sim', 'drive_sim', 'drive_sim'),
+)
+
+
+#: Lock-step runs publish /clock at every this many steps (see run_graph).
+LOCKSTEP_CLOCK_EVERY = 10
+
+#: Niceness increment of the recorder process.
+RECORDER_NICE = 5
+
+
+class GraphError(RuntimeError):
+    """A graph run failed; the message names the process and points at its log."""
+
+
+@dataclass
+class GraphResult:
+    """What a graph run produced.
+
+    Attributes
+    ----------
+    bag_dir : pathlib.Path
+    out_dir : pathlib.Path
+    mode, controller : str
+    exit_codes : dict
+        Node name -> exit code (negative: killed by that signal).
+    logs : dict
+        Node name -> log file (stdout and stderr).
+    wall_time_s : float
+        From the first process start to the recorder's end.
+    run_time_s : float
+        From the first recorded message to the last (the stepping itself).
+    num_samples : int
+    cpu_s : dict
+        Node name -> CPU time used [s], from ``/proc/<pid>/stat`` before the stop,
+        or from the node's exit log line (the recorder exits by itself).
+    """
+
+    bag_dir: Path
+    out_dir: Path
+    mode: str
+    controller: str
+    exit_codes: dict = field(default_factory=dict)
+    logs: dict = field(default_factory=dict)
+    wall_time_s: float = 0.0
+    run_time_s: float = 0.0
+    num_samples: int = 0
+    pids: dict = field(default_factory=dict)
+    cpu_s: dict = field(default_factory=dict)
+
+
+def executable(package, name):
+    """Path of ``name`` in ``package``, resolved like ``ros2 run`` (the ament index)."""
+    from ament_index_python.packages import get_package_prefix
+    return os.path.join(get_package_prefix(package), 'lib', package, name)
+
+
+def _write_overrides(path, params):
+    doc = {f'/chisel/{node}': {'ros__parameters': values} for node, values in params.items()}
+    Path(path).write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def _stop(procs, timeout_s=5.0):
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    for proc in procs:
+        try:
+            proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
+              out_dir='graph_run', *, duration_s=None, extra_params=None, timeout_s=120.0,
+              env=None, on_started=None, margin_s=2.0):
+    """Start the graph, run the scenario to its end, stop everything, return the result.
+
+    Parameters
+    ----------
+    config_path : path-like
+        The ROS 2 parameter file (``config/chisel.yaml``).
+    scenario_path : path-like
+        Operator scenario for the sensor.
+    controller : {'two_dof', 'conventional'}
+    mode : {'lockstep', 'realtime'}
+    out_dir : path-like
+        Created; receives ``bag/``, ``logs/`` and ``overrides.yaml``.
+    duration_s : float, optional
+        Run only this long (default: the scenario's duration).
+    extra_params : dict, optional
+        ``{node: {name: value}}`` added to the generated overrides.
+    timeout_s : float
+        Give up (and stop everything) after this long.
+    env : dict, optional
+        Environment of the processes (default: this process's). Set
+        ``ROS_DOMAIN_ID`` there to isolate the run.
+    on_started : callable, optional
+        ``on_started(procs)`` with ``{node: Popen}`` once all are started
+        (fault tests kill one of them from there).
+    margin_s : float
+        Realtime mode: extra time allowed for start-up and discovery.
+
+    Returns
+    -------
+    GraphResult
+
+    Raises
+    ------
+    GraphError
+        If a node exits before the end, or the run times out.
+    """
+    from chisel_force_sensor.scenario import Scenario
+
+    config_path = Path(config_path).resolve()
+    scenario_path = Path(scenario_path).resolve()
+    out_dir = Path(out_dir).resolve()
+    (out_dir / 'logs').mkdir(parents=True, exist_ok=True)
+    bag_dir = out_dir / 'bag'
+    config = load_config(config_path)
+    dt_s = config['drive_sim']['control_period_s']
+    scenario = Scenario.from_yaml(scenario_path)
+    n = scenario.num_samples(dt_s)
+    if duration_s is not None:
+        n = min(n, max(1, int(round(duration_s / dt_s))))
+    lockstep = mode == 'lockstep'
+    common = {'timing_mode': mode}
+    if lockstep:
+        common['use_sim_time'] = True
+    params = {
+        'force_sensor': dict(common, scenario_file=str(scenario_path)),
+        'virtual_model': dict(common),
+        'admittance': dict(common, controller=controller),
+        'drive_sim': dict(common),
+        'recorder': dict(common, output_dir=str(bag_dir), stop_after_cycles=n),
+    }
+    ends = format_endpoints(graph_endpoints(recorder=True, lockstep=lockstep))
+    if lockstep:
+        # /clock wakes five sim-time nodes; publishing it every 10th step (the
+        # sensor looking 20 samples ahead) makes the ring ~25 % faster, and no
+        # computation reads the clock (every value is keyed by its stamp).
+        params['drive_sim'].update(max_steps=n, start_barrier=ends,
+                                   clock_every_steps=LOCKSTEP_CLOCK_EVERY)
+        params['force_sensor'].update(lookahead_samples=2 * LOCKSTEP_CLOCK_EVERY)
+    else:
+        params['force_sensor'].update(start_barrier=ends, start_delay_s=0.5)
+    for node, values in (extra_params or {}).items():
+        params.setdefault(node, {}).update(values)
+    overrides = out_dir / 'overrides.yaml'
+    _write_overrides(overrides, params)
+
+    result = GraphResult(bag_dir=bag_dir, out_dir=out_dir, mode=mode, controller=controller,
+                         num_samples=n)
+    procs = {}
+    logs = []
+    t0 = time.monotonic()
+    try:
+        for package, exe, node in NODES:
+            args = [executable(package, exe), '--ros-args']
+            if node != 'recorder':
+                args += ['--params-file', str(config_path)]
+            args += ['--params-file', str(overrides)]
+            log_path = out_dir / 'logs' / f'{node}.log'
+            log = open(log_path, 'w')
+            logs.append(log)
+            result.logs[node] = log_path
+            # The recorder is off the control path and buffers (keep-all in
+            # lock-step, deep keep-last in realtime): it yields the CPU to the ring.
+            nice = (lambda: os.nice(RECORDER_NICE)) if node == 'recorder' else None
+            procs[node] = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
+                                           env=env, start_new_session=True,
+                                           preexec_fn=nice)
+            result.pids[node] = procs[node].pid
+        if on_started is not None:
+            on_started(procs)
+        deadline = t0 + timeout_s
+        if not lockstep:
+            deadline = min(deadline, t0 + n * dt_s + margin_s + 10.0)
+        recorder = procs['recorder']
+        while recorder.poll() is None:
+            for node, proc in procs.items():
+                code = proc.poll()
+                if node != 'recorder' and code is not None and on_started is None:
+                    raise GraphError(f'{node} exited early with code {code}; see '
+                                     f'{result.logs[node]}: {_tail(result.logs[node])}')
+            if time.monotonic() > deadline:
+                raise GraphError(f'graph run timed out after {timeout_s:.0f} s; logs in '
+                                 f'{out_dir / "logs"}')
+            time.sleep(0.05)
+        result.wall_time_s = time.monotonic() - t0
+        if recorder.returncode != 0:
+            raise GraphError(f'recorder exited with code {recorder.returncode}; see '
+                             f'{result.logs["recorder"]}: {_tail(result.logs["recorder"])}')
+    finally:
+        result.cpu_s = {node: _cpu_s(p.pid) for node, p in procs.items()}
+        _stop([p for node, p in procs.items() if node != 'recorder'])
+        _stop([p for node, p in procs.items() if node == 'recorder'])
+        for log in logs:
+            log.close()
+        result.exit_codes = {node: p.returncode for node, p in procs.items()}
+        for node, cpu in result.cpu_s.items():
+            if cpu is None:
+                result.cpu_s[node] = _logged_cpu_s(result.logs[node])
+    if lockstep:
+        result.run_time_s = _lockstep_wall_time(result.logs['drive_sim'])
+    else:
+        try:
+            from .bag import read_messages
+            times = [m.log_time_ns for m in read_messages(bag_dir, topics=[GRAPH_TOPICS[0]])]
+            if times:
+                result.run_time_s = (times[-1] - times[0]) * 1e-9
+        except Exception:  # noqa: BLE001 - the caller checks the bag; this is informative
+            pass
+    return result
+
+
+_LOG_TIME = re.compile(r'\[(\d+\.\d+)\]')
+
+
+def _lockstep_wall_time(drive_log):
+    # The bag's receive times are sim time in lock-step; the drive logs (in
+    # wall time, as rcutils does) when it starts the clock and when it is done.
+    start = end = None
+    try:
+        for line in Path(drive_log).read_text().splitlines():
+            m = _LOG_TIME.search(line)
+            if not m:
+                continue
+            if 'starting the clock' in line:
+                start = float(m.group(1))
+            elif 'steps done' in line:
+                end = float(m.group(1))
+    except OSError:
+        return 0.0
+    return end - start if start is not None and end is not None else 0.0
+
+
+def _cpu_s(pid):
+    """User + system CPU time of a process [s] from /proc/<pid>/stat (None if gone)."""
+    try:
+        text = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return None
+    # Fields after the parenthesised command name; utime and stime are 14 and 15.
+    fields = text.rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+_CPU_LINE = re.compile(r'cpu time (\d+\.\d+) s')
+
+
+def _logged_cpu_s(log_path):
+    try:
+        found = _CPU_LINE.findall(Path(log_path).read_text())
+    except OSError:
+        return None
+    return float(found[-1]) if found else None
+
+
+def _tail(path, lines=3):
+    try:
+        text = Path(path).read_text().strip().splitlines()
+    except OSError:
+        return ''
+    return ' | '.join(text[-lines:])
+
+
+def summarize(bag_dir):
+    """Per-topic message counts and achieved rates of a graph bag.
+
+    Returns
+    -------
+    dict
+        ``{topic: {'count': n, 'rate_hz': r}}`` from the receive times.
+    """
+    from .bag import read_messages
+    times = {}
+    for m in read_messages(bag_dir):
+        times.setdefault(m.topic, []).append(m.log_time_ns)
+    out = {}
+    for topic, ts in times.items():
+        span = (ts[-1] - ts[0]) * 1e-9 if len(ts) > 1 else 0.0
+        out[topic] = {'count': len(ts), 'rate_hz': (len(ts) - 1) / span if span else 0.0}
+    return out

@@ -1,0 +1,155 @@
+"""The ``virtual_model`` node: filter, blows, supported object, situation, models.
+
+realtime
+    Computes on each wrench sample with the latest drive state (a drive state
+    older than ``stale_timeout_s`` is still used, and the cycle is counted
+    stale).
+lockstep
+    Computes step ``k`` once wrench ``k`` and joint state ``k`` (same stamp)
+    are both in.
+
+Either way the outputs of cycle ``k`` carry the stamp of wrench sample ``k``,
+and the models start at rest at the drive's first measured position, as the
+in-process simulator resets them.
+"""
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from chisel_common import ros, topics
+from chisel_common.messages import joint_field, wrench_values
+
+from .messages import feedforward_msg, reference_msg, tissue_msg
+from .parameters import VIRTUAL_MODEL_PARAMETERS, make_chiseling_model
+
+__all__ = ['VirtualModelNode', 'main']
+
+
+class VirtualModelNode(Node):
+    """Runs :class:`~chisel_virtual_model.chiseling.ChiselingModel` once per cycle."""
+
+    def __init__(self, **kwargs):
+        super().__init__('virtual_model', namespace=kwargs.pop('namespace', ros.NAMESPACE),
+                         **kwargs)
+        self.model = None
+        self.params = ros.ParameterHandler(self, VIRTUAL_MODEL_PARAMETERS, self._rebuild)
+        self.mode = self.params.values['timing_mode']
+        qos = ros.qos_profile(self.mode)
+        self.pub_reference = self.create_publisher(JointState, topics.REFERENCE, qos)
+        self.pub_feedforward = self.create_publisher(JointState, topics.FEEDFORWARD, qos)
+        self.pub_tissue = self.create_publisher(JointState, topics.TISSUE, qos)
+        self.create_subscription(WrenchStamped, topics.WRENCH, self._on_wrench, qos)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos)
+        self.cycles = 0
+        self.stale_cycles = 0
+        self.bad_messages = 0
+        self.started = False
+        self._wrench = {}
+        self._state = {}
+        self._latest_state = None
+        self._latest_state_rx_ns = None
+        ros.Diagnostics(self, self._health)
+
+    # ---------------------------------------------------------------- parameters
+    def _rebuild(self, values, changed):
+        model = make_chiseling_model(values)
+        old = self.model
+        if old is not None:
+            _copy_state(old, model)
+        self.model = model
+
+    # ---------------------------------------------------------------- inputs
+    def _on_wrench(self, msg):
+        t_ns = ros.stamp_ns(msg.header.stamp)
+        force = wrench_values(msg)[:3]
+        if self.mode == 'lockstep':
+            self._wrench[t_ns] = force
+            self._compute_ready()
+            return
+        if self._latest_state is None:
+            return  # nothing to start the models from yet
+        age_ns = self.get_clock().now().nanoseconds - self._latest_state_rx_ns
+        if age_ns > self.params.values['stale_timeout_s'] * 1e9:
+            self.stale_cycles += 1
+        self._compute(t_ns, force, self._latest_state)
+
+    def _on_state(self, msg):
+        try:
+            x_d = joint_field(msg, 'position', topics.AXES)
+        except ValueError:
+            self.bad_messages += 1
+            return
+        if not np.all(np.isfinite(x_d)):
+            self.bad_messages += 1
+            return
+        if self.mode == 'lockstep':
+            self._state[ros.stamp_ns(msg.header.stamp)] = x_d
+            self._compute_ready()
+        else:
+            self._latest_state = x_d
+            self._latest_state_rx_ns = self.get_clock().now().nanoseconds
+
+    def _compute_ready(self):
+        # Steps complete in stamp order; a joint state k is only ever published
+        # after command k-1, so stamps common to both buffers come in order.
+        while self._state:
+            t_ns = min(self._state)
+            force = self._wrench.pop(t_ns, None)
+            if force is None:
+                return
+            self._compute(t_ns, force, self._state.pop(t_ns))
+
+    def _compute(self, t_ns, force, x_d):
+        model = self.model
+        if not self.started:
+            model.reset(x_d)
+            self.started = True
+        # ChiselingModel.step calls accept(): non-finite or out-of-range samples
+        # are replaced by the last good one and counted (SPEC section 6).
+        out = model.step(force, x_d)
+        self.pub_reference.publish(reference_msg(t_ns, out))
+        self.pub_feedforward.publish(feedforward_msg(t_ns, out))
+        self.pub_tissue.publish(tissue_msg(t_ns, out))
+        self.cycles += 1
+        if out.rejected:
+            self.get_logger().warning('rejected a non-finite or out-of-range wrench sample',
+                                      throttle_duration_sec=1.0)
+
+    # ---------------------------------------------------------------- health
+    def _health(self):
+        m = self.model
+        values = {'mode': self.mode, 'cycles': self.cycles,
+                  'rejected_samples': m.rejected_samples, 'stale_cycles': self.stale_cycles,
+                  'bad_messages': self.bad_messages,
+                  'supported_position_m': m.supported_object.position_m,
+                  'split': m.supported_object.split}
+        level = DiagnosticStatus.WARN if m.rejected_samples or self.stale_cycles \
+            else DiagnosticStatus.OK
+        return level, 'ok' if level == DiagnosticStatus.OK else 'rejected or stale', values
+
+
+def _copy_state(old, new):
+    """Carry every state of a running model into one rebuilt with new parameters."""
+    new.low_pass.output = old.low_pass.output.copy()
+    for name in ('reference', 'feedforward', 'proper_feedforward'):
+        src, dst = getattr(old, name), getattr(new, name)
+        dst.position = src.position.copy()
+        dst.velocity = src.velocity.copy()
+    new.blow_detector.in_blow = old.blow_detector.in_blow
+    new.blow_detector.peak_n = old.blow_detector.peak_n
+    new.supported_object.position_m = old.supported_object.position_m
+    new.supported_object.split = old.supported_object.split
+    new._last_force = old._last_force.copy()
+    new.rejected_samples = old.rejected_samples
+
+
+def main(args=None):
+    """Run the ``virtual_model`` node (``ros2 run chisel_virtual_model virtual_model``)."""
+    return ros.main(VirtualModelNode, args=args, name='virtual_model')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
