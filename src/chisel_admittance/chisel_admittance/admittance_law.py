@@ -12,8 +12,11 @@ feed-forward velocities are equal (k = 0), so the ramp only fades the feedback.
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
+
+from chisel_common.vectors import as_floats
 
 from .phase_lead import PhaseLead
 
@@ -105,23 +108,24 @@ class AdmittanceLaw:
         proper_feedforward_velocity_m_s : array_like
             ``v[P_V(F_v)]`` (proper model, conventional law) [m/s].
         """
-        x_ref = np.asarray(reference_position_m, float)
-        x_d = np.asarray(drive_position_m, float)
-        v_ff = np.asarray(feedforward_velocity_m_s, float)
-        v_ffp = np.asarray(proper_feedforward_velocity_m_s, float)
-        if not (np.all(np.isfinite(x_ref)) and np.all(np.isfinite(x_d))
-                and np.all(np.isfinite(v_ff)) and np.all(np.isfinite(v_ffp))):
-            zero = np.zeros_like(self.phase_lead.lag_state)
-            return Command(zero, zero, zero, zero, np.zeros(zero.shape, bool), True)
-        error = x_ref - x_d
+        n = len(self.phase_lead.q)
+        x_ref = as_floats(reference_position_m, n)
+        x_d = as_floats(drive_position_m, n)
+        v_ff = as_floats(feedforward_velocity_m_s, n)
+        v_ffp = as_floats(proper_feedforward_velocity_m_s, n)
+        if not all(map(math.isfinite, x_ref + x_d + v_ff + v_ffp)):
+            zero = np.zeros(n)
+            return Command(zero, zero, zero, zero, np.zeros(n, bool), True)
+        error = [r - d for r, d in zip(x_ref, x_d)]
         beta = self.blend
-        feedback = beta * self.phase_lead.output(error)
-        unlimited = beta * v_ff + (1.0 - beta) * v_ffp + feedback
+        feedback = [beta * c for c in self.phase_lead.output_values(error)]
+        unlimited = [beta * a + (1.0 - beta) * b + c for a, b, c in zip(v_ff, v_ffp, feedback)]
         limit = self.velocity_limit_m_s
-        velocity = np.clip(unlimited, -limit, limit)
+        velocity = [min(max(u, -limit), limit) for u in unlimited]
         self.phase_lead.advance(error)
         self._ramp_blend()
-        return Command(velocity, unlimited, feedback, error, np.abs(unlimited) > limit, False)
+        return Command(np.array(velocity), np.array(unlimited), np.array(feedback),
+                       np.array(error), np.array([abs(u) > limit for u in unlimited]), False)
 
     def _ramp_blend(self):
         target = 1.0 if self.controller == 'two_dof' else 0.0

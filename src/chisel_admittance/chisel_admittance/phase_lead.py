@@ -9,6 +9,7 @@ The output at ``t_k`` is ``k alpha e_k + k (1 - alpha) q_k`` (SPEC section 2, st
 import numpy as np
 
 from chisel_common.lti import first_order_zoh
+from chisel_common.vectors import as_floats
 
 __all__ = ['PhaseLead']
 
@@ -41,18 +42,35 @@ class PhaseLead:
             raise ValueError(f'dt_s must be > 0, got {dt_s}')
         self.gain_per_s, self.alpha = float(gain_per_s), float(alpha)
         self.time_constant_s, self.dt_s = float(time_constant_s), float(dt_s)
-        self._a, self._b = first_order_zoh(self.time_constant_s, self.dt_s)
-        self.lag_state = np.zeros(num_channels)
+        a, b = first_order_zoh(self.time_constant_s, self.dt_s)
+        self._a, self._b = float(a), float(b)
+        self._n = int(num_channels)
+        self.q = [0.0] * self._n
+
+    @property
+    def lag_state(self):
+        """numpy.ndarray: The lag state ``q`` per channel (a copy)."""
+        return np.array(self.q)
+
+    @lag_state.setter
+    def lag_state(self, value):
+        self.q = as_floats(value, self._n)
 
     def reset(self, value=0.0):
         """Set the lag state ``q``."""
-        self.lag_state = np.broadcast_to(np.asarray(value, float), self.lag_state.shape).copy()
+        self.q = as_floats(value, self._n)
+
+    def output_values(self, error):
+        """``C`` applied to ``error`` (a list of floats) now, as a list of floats."""
+        direct, lag = self.gain_per_s * self.alpha, self.gain_per_s * (1.0 - self.alpha)
+        return [direct * e + lag * q for e, q in zip(error, self.q)]
 
     def output(self, error):
         """``C`` applied to ``error`` at this instant (direct term plus lag state)."""
-        k, alpha = self.gain_per_s, self.alpha
-        return k * alpha * np.asarray(error, float) + k * (1.0 - alpha) * self.lag_state
+        return np.array(self.output_values(as_floats(error, self._n)))
 
     def advance(self, error):
         """Advance the lag state one period with ``error`` held."""
-        self.lag_state = self._a * self.lag_state + self._b * np.asarray(error, float)
+        e = error if isinstance(error, list) else as_floats(error, self._n)
+        a, b = self._a, self._b
+        self.q = [a * q + b * x for q, x in zip(self.q, e)]

@@ -4,6 +4,8 @@ Imports the message packages only (no rclpy node machinery), so the
 in-process simulator builds byte-identical messages to the nodes'.
 """
 
+from array import array
+
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
@@ -49,10 +51,16 @@ def joint_state_msg(t_ns, names, position=(), velocity=(), effort=()):
     msg = JointState()
     msg.header.stamp = stamp_from_ns(t_ns)
     msg.name = list(names)
-    msg.position = [float(v) for v in position]
-    msg.velocity = [float(v) for v in velocity]
-    msg.effort = [float(v) for v in effort]
+    # array('d') skips the generated setters' per-element checks (about 3 us
+    # of the 1 kHz budget per message); the serialized bytes are the same.
+    msg.position = array('d', _floats(position))
+    msg.velocity = array('d', _floats(velocity))
+    msg.effort = array('d', _floats(effort))
     return msg
+
+
+def _floats(values):
+    return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
 
 
 def joint_field(msg, field, names):

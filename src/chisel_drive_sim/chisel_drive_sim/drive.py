@@ -7,10 +7,12 @@ the drive's maximum velocity and the carriage stops hard at the ends of travel.
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
 from chisel_common.lti import first_order_zoh
+from chisel_common.vectors import as_floats
 
 __all__ = ['Drive', 'DriveStep']
 
@@ -78,22 +80,42 @@ class Drive:
         # Exact ZOH of [x, v]: v' = a v + (1-a) K u,
         # x' = x + T (1-a) v + K (dt - T (1-a)) u.
         a, one_minus_a = first_order_zoh(self.time_constant_s, self.dt_s)
-        self._a = a
-        self._bv = one_minus_a * self.gain
-        self._cxv = self.time_constant_s * one_minus_a
-        self._bx = self.gain * (self.dt_s - self._cxv)
+        cxv = self.time_constant_s * one_minus_a
+        # Per-axis coefficients as Python floats: with three axes, scalar
+        # arithmetic is several times faster than numpy on 3-element arrays,
+        # and this runs at 1 kHz in the node (docs/results.md, core timings).
+        self._coef = tuple(zip(a.tolist(), (one_minus_a * self.gain).tolist(), cxv.tolist(),
+                               (self.gain * (self.dt_s - cxv)).tolist(),
+                               self.travel_min_m.tolist(), self.travel_max_m.tolist()))
         self.reset()
 
     @property
     def num_axes(self):
         """Number of axes."""
-        return self.time_constant_s.size
+        return len(self._coef)
+
+    @property
+    def position(self):
+        """numpy.ndarray: Position per axis [m] (a copy)."""
+        return np.array(self._x)
+
+    @position.setter
+    def position(self, value):
+        self._x = as_floats(value, self.num_axes)
+
+    @property
+    def velocity(self):
+        """numpy.ndarray: Velocity per axis [m/s] (a copy)."""
+        return np.array(self._v)
+
+    @velocity.setter
+    def velocity(self, value):
+        self._v = as_floats(value, self.num_axes)
 
     def reset(self, position_m=None):
         """Put the drive at rest at ``position_m`` (default: the initial position)."""
-        p = self.initial_position_m if position_m is None else position_m
-        self.position = np.broadcast_to(np.asarray(p, float), self.time_constant_s.shape).copy()
-        self.velocity = np.zeros_like(self.position)
+        self.position = self.initial_position_m if position_m is None else position_m
+        self._v = [0.0] * self.num_axes
 
     def step(self, command_m_s, disturbance_m_s=0.0):
         """Advance one period with the command held; return a :class:`DriveStep`.
@@ -103,27 +125,40 @@ class Drive:
         command_m_s : array_like
             Velocity command ``u`` per axis [m/s]. Non-finite entries are
             replaced by zero (and reported): a NaN never moves the carriage.
-        disturbance_m_s : array_like
+        disturbance_m_s : float or array_like
             Disturbance ``d`` added at the drive input [m/s].
         """
-        u = np.array(command_m_s, dtype=float).reshape(self.position.shape)
-        bad = ~np.isfinite(u)
-        u[bad] = 0.0
-        saturated = np.abs(u) > self.velocity_limit_m_s
-        u = np.clip(u, -self.velocity_limit_m_s, self.velocity_limit_m_s)
-        total = u + disturbance_m_s
-        x = self.position + self._cxv * self.velocity + self._bx * total
-        v = self._a * self.velocity + self._bv * total
-        below = x < self.travel_min_m
-        above = x > self.travel_max_m
-        at_stop = below | above
-        if np.any(at_stop):
+        n = self.num_axes
+        u_in = as_floats(command_m_s, n)
+        d_in = as_floats(disturbance_m_s, n)
+        limit = self.velocity_limit_m_s
+        applied, saturated, at_stop = [], [], []
+        rejected = False
+        x_new, v_new = [], []
+        for i, (a, bv, cxv, bx, lo, hi) in enumerate(self._coef):
+            u = u_in[i]
+            if not math.isfinite(u):
+                u, rejected = 0.0, True
+            sat = abs(u) > limit
+            if sat:
+                u = limit if u > 0.0 else -limit
+            total = u + d_in[i]
+            x = self._x[i] + cxv * self._v[i] + bx * total
+            v = a * self._v[i] + bv * total
+            stop = False
             # A hard stop: the carriage stays at the end of travel and loses
             # the velocity that pushes into it.
-            x = np.clip(x, self.travel_min_m, self.travel_max_m)
-            v = np.where(below, np.maximum(v, 0.0), np.where(above, np.minimum(v, 0.0), v))
-        self.position, self.velocity = x, v
-        return DriveStep(u, saturated, at_stop, bool(np.any(bad)))
+            if x < lo:
+                x, v, stop = lo, max(v, 0.0), True
+            elif x > hi:
+                x, v, stop = hi, min(v, 0.0), True
+            applied.append(u)
+            saturated.append(sat)
+            at_stop.append(stop)
+            x_new.append(x)
+            v_new.append(v)
+        self._x, self._v = x_new, v_new
+        return DriveStep(np.array(applied), np.array(saturated), np.array(at_stop), rejected)
 
 
 def _positive(name, value, like=None):

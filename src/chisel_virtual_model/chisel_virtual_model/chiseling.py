@@ -9,8 +9,11 @@ both call :meth:`ChiselingModel.step` once per cycle.
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
+
+from chisel_common.vectors import as_floats
 
 from .low_pass import LowPassFilter
 from .supported_object import BlowDetector, SupportedObject
@@ -87,18 +90,34 @@ class ChiselingModel:
         self.supported_object.reset()
         for model in (self.reference, self.feedforward, self.proper_feedforward):
             model.reset(drive_position_m)
-        self._last_force = np.zeros(self._num_axes)
+        self.last_force = [0.0] * self._num_axes
         self.rejected_samples = 0
 
+    def copy_state_from(self, other):
+        """Take every state of ``other`` (a running model whose parameters changed)."""
+        self.low_pass.values = list(other.low_pass.values)
+        for name in ('reference', 'feedforward', 'proper_feedforward'):
+            src, dst = getattr(other, name), getattr(self, name)
+            dst.x, dst.v = list(src.x), list(src.v)
+        self.blow_detector.in_blow = other.blow_detector.in_blow
+        self.blow_detector.peak_n = other.blow_detector.peak_n
+        self.supported_object.position_m = other.supported_object.position_m
+        self.supported_object.split = other.supported_object.split
+        self.last_force = list(other.last_force)
+        self.rejected_samples = other.rejected_samples
+
     def accept(self, force_n):
-        """Return ``(force, rejected)``: the sample, or the last good one if it is bad."""
-        f = np.asarray(force_n, float)
-        if f.shape != self._last_force.shape or not np.all(np.isfinite(f)) \
-                or np.any(np.abs(f) > self.force_range_n):
+        """Return ``(force, rejected)``: the sample as floats, or the last good one if bad."""
+        try:
+            f = as_floats(force_n, self._num_axes)
+        except (ValueError, TypeError):
+            f = None
+        limit = self.force_range_n
+        if f is None or not all(math.isfinite(v) and abs(v) <= limit for v in f):
             self.rejected_samples += 1
-            return self._last_force.copy(), True
-        self._last_force = f.copy()
-        return f, False
+            return list(self.last_force), True
+        self.last_force = f
+        return list(f), False
 
     def step(self, force_n, drive_position_m):
         """Run steps 3-6 of cycle k for the model; return its :class:`ModelOutput`.
@@ -111,29 +130,28 @@ class ChiselingModel:
             Measured drive position ``x_d,k`` per axis [m].
         """
         f, rejected = self.accept(force_n)
-        x_d = np.asarray(drive_position_m, float)
+        x_d = as_floats(drive_position_m, self._num_axes)
         ax = self.chiseling_axis
         obj = self.supported_object
         peak = self.blow_detector.step(f[ax])
         advance = obj.on_blow(peak, x_d[ax]) if peak > 0.0 else 0.0
-        f_v = self.low_pass.output
+        f_v = self.low_pass.values
         contact = obj.in_contact(f_v[ax], x_d[ax])
-        contact_mask = np.zeros(self._num_axes, dtype=bool)
+        contact_mask = [False] * self._num_axes
         contact_mask[ax] = contact
-        z = np.zeros(self._num_axes)
+        z = [0.0] * self._num_axes
         z[ax] = obj.position_m
+        ref, ff, ffp = self.reference, self.feedforward, self.proper_feedforward
         out = ModelOutput(
-            force_n=f, filtered_force_n=f_v.copy(),
-            reference_position_m=self.reference.position.copy(),
-            reference_velocity_m_s=self.reference.velocity.copy(),
-            feedforward_position_m=self.feedforward.position.copy(),
-            feedforward_velocity_m_s=self.feedforward.velocity.copy(),
-            proper_feedforward_position_m=self.proper_feedforward.position.copy(),
-            proper_feedforward_velocity_m_s=self.proper_feedforward.velocity.copy(),
+            force_n=np.array(f), filtered_force_n=np.array(f_v),
+            reference_position_m=np.array(ref.x), reference_velocity_m_s=np.array(ref.v),
+            feedforward_position_m=np.array(ff.x), feedforward_velocity_m_s=np.array(ff.v),
+            proper_feedforward_position_m=np.array(ffp.x),
+            proper_feedforward_velocity_m_s=np.array(ffp.v),
             supported_position_m=obj.position_m, contact=contact, split=obj.split,
             blow_peak_n=peak, blow_advance_m=advance, rejected=rejected)
-        self.reference.advance(f, contact_mask, z)
-        self.feedforward.advance(f_v, contact_mask, z)
-        self.proper_feedforward.advance(f_v, contact_mask, z)
+        ref.advance(f, contact_mask, z)
+        ff.advance(f_v, contact_mask, z)
+        ffp.advance(f_v, contact_mask, z)
         self.low_pass.advance(f)
         return out

@@ -3,6 +3,7 @@
 import numpy as np
 
 from chisel_common.lti import first_order_zoh
+from chisel_common.vectors import as_floats
 
 __all__ = ['LowPassFilter']
 
@@ -27,14 +28,26 @@ class LowPassFilter:
             raise ValueError(f'dt_s must be > 0, got {dt_s}')
         self.cutoff_rad_s = float(cutoff_rad_s)
         self.dt_s = float(dt_s)
-        self._a, self._b = first_order_zoh(1.0 / self.cutoff_rad_s, self.dt_s)
-        self.output = np.zeros(num_channels)
+        a, b = first_order_zoh(1.0 / self.cutoff_rad_s, self.dt_s)
+        self._a, self._b = float(a), float(b)
+        self._n = int(num_channels)
+        self.values = [0.0] * self._n
+
+    @property
+    def output(self):
+        """numpy.ndarray: The filter state, ``F_v`` per channel (a copy)."""
+        return np.array(self.values)
+
+    @output.setter
+    def output(self, value):
+        self.values = as_floats(value, self._n)
 
     def reset(self, value=0.0):
         """Set the filter state (its output) to ``value``."""
-        self.output = np.broadcast_to(np.asarray(value, float), self.output.shape).copy()
+        self.values = as_floats(value, self._n)
 
     def advance(self, force):
-        """Advance one period with ``force`` held; return the new output."""
-        self.output = self._a * self.output + self._b * np.asarray(force, float)
-        return self.output
+        """Advance one period with ``force`` held (a list of floats is fastest)."""
+        a, b = self._a, self._b
+        f = force if isinstance(force, list) else as_floats(force, self._n)
+        self.values = [a * y + b * u for y, u in zip(self.values, f)]

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from chisel_common.lti import zoh_discretize
+from chisel_common.vectors import as_floats
 
 __all__ = ['ModelParameters', 'VirtualModel']
 
@@ -81,19 +82,39 @@ class VirtualModel:
         if self.modified:
             contact, air = contact.without_spring(), air.without_spring()
         self.contact, self.air, self.dt_s = contact, air, float(dt_s)
-        phi_a, gamma_a = contact.discretize(dt_s)
-        phi_b, gamma_b = air.discretize(dt_s)
-        # Index 0 = air (b), 1 = contact (a); selected per axis each step.
-        self._phi = np.stack([phi_b, phi_a])
-        self._gamma = np.stack([gamma_b, gamma_a])
-        self.position = np.zeros(num_axes)
-        self.velocity = np.zeros(num_axes)
+        # Index 0 = air (b), 1 = contact (a); the coefficients of
+        # e' = p00 e + p01 v + g0 F, v' = p10 e + p11 v + g1 F as Python floats.
+        self._coef = []
+        for params in (air, contact):
+            phi, gamma = params.discretize(dt_s)
+            self._coef.append((float(phi[0, 0]), float(phi[0, 1]), float(gamma[0]),
+                               float(phi[1, 0]), float(phi[1, 1]), float(gamma[1])))
+        self._n = int(num_axes)
+        self.x = [0.0] * self._n
+        self.v = [0.0] * self._n
+
+    @property
+    def position(self):
+        """numpy.ndarray: Position per axis [m] (a copy)."""
+        return np.array(self.x)
+
+    @position.setter
+    def position(self, value):
+        self.x = as_floats(value, self._n)
+
+    @property
+    def velocity(self):
+        """numpy.ndarray: Velocity per axis [m/s] (a copy)."""
+        return np.array(self.v)
+
+    @velocity.setter
+    def velocity(self, value):
+        self.v = as_floats(value, self._n)
 
     def reset(self, position_m=0.0, velocity_m_s=0.0):
         """Set the state: position [m] and velocity [m/s] per axis."""
-        n = self.position.shape
-        self.position = np.broadcast_to(np.asarray(position_m, float), n).copy()
-        self.velocity = np.broadcast_to(np.asarray(velocity_m_s, float), n).copy()
+        self.x = as_floats(position_m, self._n)
+        self.v = as_floats(velocity_m_s, self._n)
 
     def advance(self, force_n, contact, supported_position_m):
         """Advance one period with ``force_n`` held.
@@ -107,13 +128,16 @@ class VirtualModel:
         supported_position_m : array_like
             Supported object position ``z`` per axis [m] (used where the spring acts).
         """
-        sel = np.asarray(contact, dtype=np.intp)
-        phi = self._phi[sel]
-        gamma = self._gamma[sel]
-        z = np.asarray(supported_position_m, float)
-        e = self.position - z
-        f = np.asarray(force_n, float)
-        e_next = phi[:, 0, 0] * e + phi[:, 0, 1] * self.velocity + gamma[:, 0] * f
-        v_next = phi[:, 1, 0] * e + phi[:, 1, 1] * self.velocity + gamma[:, 1] * f
-        self.position = e_next + z
-        self.velocity = v_next
+        n = self._n
+        f = force_n if isinstance(force_n, list) else as_floats(force_n, n)
+        z = supported_position_m if isinstance(supported_position_m, list) \
+            else as_floats(supported_position_m, n)
+        coef = self._coef
+        x_new, v_new = [], []
+        for i in range(n):
+            p00, p01, g0, p10, p11, g1 = coef[1 if contact[i] else 0]
+            e = self.x[i] - z[i]
+            v = self.v[i]
+            x_new.append(p00 * e + p01 * v + g0 * f[i] + z[i])
+            v_new.append(p10 * e + p11 * v + g1 * f[i])
+        self.x, self.v = x_new, v_new

@@ -58,7 +58,7 @@ class VirtualModelNode(Node):
         model = make_chiseling_model(values)
         old = self.model
         if old is not None:
-            _copy_state(old, model)
+            model.copy_state_from(old)
         self.model = model
 
     # ---------------------------------------------------------------- inputs
@@ -129,21 +129,6 @@ class VirtualModelNode(Node):
         level = DiagnosticStatus.WARN if m.rejected_samples or self.stale_cycles \
             else DiagnosticStatus.OK
         return level, 'ok' if level == DiagnosticStatus.OK else 'rejected or stale', values
-
-
-def _copy_state(old, new):
-    """Carry every state of a running model into one rebuilt with new parameters."""
-    new.low_pass.output = old.low_pass.output.copy()
-    for name in ('reference', 'feedforward', 'proper_feedforward'):
-        src, dst = getattr(old, name), getattr(new, name)
-        dst.position = src.position.copy()
-        dst.velocity = src.velocity.copy()
-    new.blow_detector.in_blow = old.blow_detector.in_blow
-    new.blow_detector.peak_n = old.blow_detector.peak_n
-    new.supported_object.position_m = old.supported_object.position_m
-    new.supported_object.split = old.supported_object.split
-    new._last_force = old._last_force.copy()
-    new.rejected_samples = old.rejected_samples
 
 
 def main(args=None):
