@@ -33,6 +33,9 @@ install/.built: $(STAMP) $(SOURCES)
 	source $(VENV)/bin/activate && colcon build --event-handlers console_cohesion- summary- \
 		status- terminal_title- > log/colcon-build.txt 2>&1 \
 		|| (tail -n 40 log/colcon-build.txt; exit 1) || exit 1
+	@# ros2 run finds the executables in install/<pkg>/lib/<pkg>/; without the
+	@# ros2 CLI they are put on the venv's PATH too (needs install/setup.bash).
+	for exe in install/*/lib/chisel_*/*; do ln -sf "$$PWD/$$exe" $(VENV)/bin/; done
 	touch $@
 
 demo: build

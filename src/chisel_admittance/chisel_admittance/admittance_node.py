@@ -41,10 +41,11 @@ class AdmittanceNode(Node):
         self.params = ros.ParameterHandler(self, ADMITTANCE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
         qos = ros.qos_profile(self.mode)
+        sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub_command = self.create_publisher(JointState, topics.COMMAND, qos)
-        self.create_subscription(JointState, topics.REFERENCE, self._on_reference, qos)
-        self.create_subscription(JointState, topics.FEEDFORWARD, self._on_feedforward, qos)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos)
+        self.create_subscription(JointState, topics.REFERENCE, self._on_reference, sub_qos)
+        self.create_subscription(JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, sub_qos)
         self.cycles = 0
         self.rejected_inputs = 0
         self.watchdog_trips = 0

@@ -34,6 +34,7 @@ from chisel_common.ros import format_endpoints, graph_endpoints
 from chisel_common.topics import GRAPH_TOPICS
 
 from .config import load_config
+from .run_data import bag_custom_data
 
 __all__ = ['GraphError', 'GraphResult', 'NODES', 'executable', 'run_graph', 'summarize']
 
@@ -180,7 +181,10 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         'virtual_model': dict(common),
         'admittance': dict(common, controller=controller),
         'drive_sim': dict(common),
-        'recorder': dict(common, output_dir=str(bag_dir), stop_after_cycles=n),
+        'recorder': dict(common, output_dir=str(bag_dir), stop_after_cycles=n,
+                         custom_data=';'.join(f'{k}={v}' for k, v in bag_custom_data(
+                             config, controller, f'chisel graph --mode {mode}').items())
+                         + f';chisel.scenario={scenario.name}'),
     }
     ends = format_endpoints(graph_endpoints(recorder=True, lockstep=lockstep))
     if lockstep:

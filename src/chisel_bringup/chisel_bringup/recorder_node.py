@@ -31,6 +31,10 @@ RECORDER_PARAMETERS = (
               'Finalize and exit once every signal topic (lockstep) or the wrench topic'
               ' (realtime, then after stop_linger_s) has this many messages; 0: never.',
               min=0, max=10**9, read_only=True),
+    ParamSpec('custom_data', '',
+              "Run facts for the bag's custom_data, 'key=value;key=value' (chisel graph"
+              ' writes the controller, scenario and model facts analysis reads).',
+              read_only=True),
     ParamSpec('stop_linger_s', 0.1,
               'Realtime mode: keep recording this long after the last cycle [s].',
               min=0.0, max=60.0, read_only=True),
@@ -59,12 +63,20 @@ class RecorderNode(Node):
         unknown = [t for t in names if t not in topics.TOPIC_TYPES]
         if unknown:
             raise ros.StartupError(f"recorder: parameter 'topics': no known type for {unknown}")
+        custom = {}
+        for item in filter(None, (i.strip() for i in p['custom_data'].split(';'))):
+            key, sep, value = item.partition('=')
+            if not sep or not key:
+                raise ros.StartupError(f"recorder: parameter 'custom_data': expected"
+                                       f" 'key=value;...', got {item!r}")
+            custom[key.strip()] = value.strip()
         try:
-            self.writer = BagWriter(p['output_dir'])
+            self.writer = BagWriter(p['output_dir'], custom_data=custom)
         except (ValueError, OSError) as exc:
             raise ros.StartupError(f"recorder: parameter 'output_dir': {exc}") from None
         qos = ros.lockstep_qos() if self.mode == 'lockstep' else ros.realtime_qos(depth=1000)
         self.counts = {t: 0 for t in names}
+        self.write_errors = 0
         self._added = set()
         self.done = False
         self._stop_at = None
@@ -78,9 +90,17 @@ class RecorderNode(Node):
     def _callback(self, topic):
         def on_message(data):
             now = self.get_clock().now().nanoseconds
-            if topic not in self._added:
-                self._add_topic(topic)
-            self.writer.write(topic, data, now)
+            try:
+                if topic not in self._added:
+                    self._add_topic(topic)
+                self.writer.write(topic, data, now)
+            except OSError as exc:  # BagError: disk full, file gone...
+                # The recorder is off the control path: it reports and drops,
+                # the graph keeps running.
+                self.write_errors += 1
+                self.get_logger().error(f'cannot record {topic}: {exc}',
+                                        throttle_duration_sec=5.0)
+                return
             self.counts[topic] += 1
             if self._stop_after:
                 self._check_stop()

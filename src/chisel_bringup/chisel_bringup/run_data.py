@@ -11,7 +11,7 @@ import numpy as np
 
 from chisel_common import topics
 
-__all__ = ['RunData', 'read_run', 'meta_from_custom_data']
+__all__ = ['RunData', 'read_run', 'bag_custom_data', 'meta_from_custom_data']
 
 
 @dataclass
@@ -73,6 +73,19 @@ class RunData:
         return cls(meta=dict(meta or {}), **kw)
 
 
+def bag_custom_data(config, controller, source):
+    """The facts analysis needs from a bag, stored in its metadata ``custom_data``."""
+    model = config['virtual_model']
+    return {
+        'chisel.controller': controller,
+        'chisel.source': source,
+        'chisel.chiseling_axis': model['chiseling_axis'],
+        'chisel.tissue_width_m': repr(model['tissue.width_m']),
+        'chisel.dead_band_n': repr(model['blow.dead_band_n']),
+        'chisel.control_period_s': repr(config['drive_sim']['control_period_s']),
+    }
+
+
 def meta_from_custom_data(custom_data):
     """Run facts from a bag's ``custom_data`` (``chisel.<name>`` keys, string values)."""
     return {k[len('chisel.'):]: v for k, v in (custom_data or {}).items()
@@ -83,8 +96,13 @@ def read_run(bag_path):
     """Decode a bag's six signal topics into a :class:`RunData`.
 
     Messages are aligned by header stamp (the stamp of sensor sample ``k``);
-    only cycles present on every topic are kept, so a run cut short (a killed
-    recorder) still decodes.
+    only cycles present on every model-side topic are kept, so a run cut short
+    (a killed recorder) still decodes. The drive's joint states carry the
+    drive's own sample time: equal to ``t_k`` in lock-step and in the
+    simulator. In a realtime run the drive state has its own stamps and the
+    controller may skip a cycle under load; each model cycle ``t_k`` then takes
+    the latest command and drive state stamped at or before ``t_k`` (what was in
+    effect), and ``meta['alignment']`` says which alignment was used.
 
     Raises
     ------
@@ -108,8 +126,25 @@ def read_run(bag_path):
         cls = WrenchStamped if rec.topic == topics.WRENCH else JointState
         msg = deserialize_message(rec.data, cls)
         by_topic[rec.topic][ns_from_stamp(msg.header.stamp)] = msg
-    stamps = sorted(set.intersection(*(set(d) for d in by_topic.values())))
+    # The model publishes wrench-stamped outputs for every sample it takes;
+    # the command and the drive state are joined "as of" t_k (see above).
+    asof = (topics.COMMAND, topics.JOINT_STATES)
+    stamps = sorted(set.intersection(*(set(d) for t, d in by_topic.items() if t not in asof)))
+    exact = {t: all(k in by_topic[t] for k in stamps) for t in asof}
+    for topic in asof:
+        if exact[topic]:
+            continue
+        have = np.array(sorted(by_topic[topic]), dtype=np.int64)
+        pick = np.searchsorted(have, np.array(stamps, dtype=np.int64), side='right') - 1
+        keep = pick >= 0
+        stamps = [t for t, ok in zip(stamps, keep) if ok]
+        pick = pick[keep]
+        by_topic[topic] = {t: by_topic[topic][int(have[j])] for t, j in zip(stamps, pick)}
     meta = meta_from_custom_data(getattr(info, 'custom_data', None))
+    meta['alignment'] = 'by stamp' if all(exact.values()) else \
+        'command and drive state: latest at or before t_k'
+    if not stamps:
+        raise ValueError(f'{bag_path}: no cycle is present on every signal topic')
     run = RunData.empty(len(stamps), meta=meta)
     run.t_ns[:] = stamps
     axes = topics.AXES

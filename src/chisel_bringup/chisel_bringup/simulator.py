@@ -16,7 +16,7 @@ from chisel_drive_sim.parameters import make_drive
 from chisel_virtual_model.messages import feedforward_msg, reference_msg, tissue_msg
 from chisel_virtual_model.parameters import make_chiseling_model
 
-from .run_data import RunData, meta_from_custom_data
+from .run_data import RunData, bag_custom_data, meta_from_custom_data
 
 __all__ = ['Simulation', 'period_ns']
 
@@ -140,16 +140,3 @@ def simulate_to_bag(config, wrench, bag_dir, *, custom_data=None, start_ns=0):
         run = sim.run(wrench, start_ns=start_ns, on_cycle=write)
     run.meta.update(meta_from_custom_data(meta))
     return run
-
-
-def bag_custom_data(config, controller, source):
-    """The facts analysis needs from a bag, stored in its metadata ``custom_data``."""
-    model = config['virtual_model']
-    return {
-        'chisel.controller': controller,
-        'chisel.source': source,
-        'chisel.chiseling_axis': model['chiseling_axis'],
-        'chisel.tissue_width_m': repr(model['tissue.width_m']),
-        'chisel.dead_band_n': repr(model['blow.dead_band_n']),
-        'chisel.control_period_s': repr(config['drive_sim']['control_period_s']),
-    }

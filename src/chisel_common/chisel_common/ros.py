@@ -222,9 +222,22 @@ def realtime_qos(depth=100):
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def qos_profile(timing_mode):
-    """The graph's QoS for ``'lockstep'`` or ``'realtime'``."""
-    return lockstep_qos() if timing_mode == 'lockstep' else realtime_qos()
+def qos_profile(timing_mode, subscription=False):
+    """The graph's QoS for ``'lockstep'`` or ``'realtime'``.
+
+    In realtime a control node's *subscriptions* keep only the latest
+    ``REALTIME_SUBSCRIPTION_DEPTH`` samples: when a node falls behind (two
+    cores, five Python processes) it must act on the newest sample, not work
+    through a backlog that makes every later command late. A sample
+    overwritten that way is a stale cycle, counted in the diagnostics. The
+    publishers keep a deep history for the recorder.
+    """
+    if timing_mode == 'lockstep':
+        return lockstep_qos()
+    return realtime_qos(REALTIME_SUBSCRIPTION_DEPTH if subscription else 100)
+
+
+REALTIME_SUBSCRIPTION_DEPTH = 2
 
 
 # ------------------------------------------------------------------ start barrier

@@ -58,8 +58,10 @@ class DriveSimNode(Node):
         self.dt_ns = int(round(p['control_period_s'] * 1e9))
         self.max_steps = p['max_steps']
         qos = ros.qos_profile(self.mode)
+        sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, qos)
-        self.sub_cmd = self.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
+        self.sub_cmd = self.create_subscription(JointState, topics.COMMAND, self._on_command,
+                                                sub_qos)
         self.k = 0
         self.steps = 0
         self.rejected_commands = 0

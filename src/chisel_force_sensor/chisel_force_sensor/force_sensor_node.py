@@ -112,12 +112,13 @@ class ForceSensorNode(Node):
         except (ScenarioError, ValueError) as exc:
             raise ros.StartupError(f'force_sensor: {exc}') from None
         qos = ros.qos_profile(self.mode)
+        sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub = self.create_publisher(WrenchStamped, topics.WRENCH, qos)
         self.next_k = 0
         self.missed_ticks = 0
         self.started = False
         if self.mode == 'lockstep':
-            self.create_subscription(Clock, topics.CLOCK, self._on_clock, qos)
+            self.create_subscription(Clock, topics.CLOCK, self._on_clock, sub_qos)
         else:
             try:
                 ends = ros.parse_endpoints(p['start_barrier'])

@@ -38,11 +38,16 @@ class VirtualModelNode(Node):
         self.params = ros.ParameterHandler(self, VIRTUAL_MODEL_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
         qos = ros.qos_profile(self.mode)
+        sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub_reference = self.create_publisher(JointState, topics.REFERENCE, qos)
         self.pub_feedforward = self.create_publisher(JointState, topics.FEEDFORWARD, qos)
         self.pub_tissue = self.create_publisher(JointState, topics.TISSUE, qos)
-        self.create_subscription(WrenchStamped, topics.WRENCH, self._on_wrench, qos)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos)
+        # Every wrench sample counts (a mallet blow lasts two samples): in
+        # realtime the wrench keeps a 20-sample history, the drive state only
+        # the newest.
+        wrench_qos = qos if self.mode == 'lockstep' else ros.realtime_qos(20)
+        self.create_subscription(WrenchStamped, topics.WRENCH, self._on_wrench, wrench_qos)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, sub_qos)
         self.cycles = 0
         self.stale_cycles = 0
         self.bad_messages = 0
