@@ -50,11 +50,12 @@ def _load(args, controller=None):
 def _operator_force(args, config, scenario):
     dt = config['drive_sim']['control_period_s']
     if getattr(args, 'force_bag', None):
-        from .operator import recorded_wrench
+        from chisel_common.topics import WRENCH
+        from chisel_force_sensor.recorded import read_bag_wrenches
         try:
-            return recorded_wrench(args.force_bag)
+            return read_bag_wrenches(args.force_bag, WRENCH)
         except (OSError, ValueError) as exc:
-            raise UserError(f'--force-bag {args.force_bag}: {exc}') from None
+            raise UserError(f'--force-bag: {exc}') from None
     return scenario.samples(dt)
 
 

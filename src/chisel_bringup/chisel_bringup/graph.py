@@ -122,7 +122,7 @@ def _stop(procs, timeout_s=5.0):
 
 def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
               out_dir='graph_run', *, duration_s=None, extra_params=None, timeout_s=120.0,
-              env=None, on_started=None, margin_s=2.0):
+              env=None, on_started=None, margin_s=2.0, force_bag=None):
     """Start the graph, run the scenario to its end, stop everything, return the result.
 
     Parameters
@@ -149,6 +149,9 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         (fault tests kill one of them from there).
     margin_s : float
         Realtime mode: extra time allowed for start-up and discovery.
+    force_bag : path-like, optional
+        Operator replay: the sensor publishes the wrench recorded in this bag
+        (``source: bag``) instead of the scenario; the run has its length.
 
     Returns
     -------
@@ -170,6 +173,11 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     dt_s = config['drive_sim']['control_period_s']
     scenario = Scenario.from_yaml(scenario_path)
     n = scenario.num_samples(dt_s)
+    if force_bag is not None:
+        from chisel_common.topics import WRENCH
+        from chisel_force_sensor.recorded import read_bag_wrenches
+        force_bag = Path(force_bag).resolve()
+        n = len(read_bag_wrenches(force_bag, WRENCH))
     if duration_s is not None:
         n = min(n, max(1, int(round(duration_s / dt_s))))
     lockstep = mode == 'lockstep'
@@ -177,7 +185,9 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     if lockstep:
         common['use_sim_time'] = True
     params = {
-        'force_sensor': dict(common, scenario_file=str(scenario_path)),
+        'force_sensor': dict(common, scenario_file=str(scenario_path),
+                             **({'source': 'bag', 'bag_path': str(force_bag)}
+                                if force_bag is not None else {})),
         'virtual_model': dict(common),
         'admittance': dict(common, controller=controller),
         'drive_sim': dict(common),

@@ -21,6 +21,8 @@ def register(sub):
                    help='run directory (bag/, logs/); with --controller both, one per controller')
     p.add_argument('--duration', type=float, default=None, metavar='S',
                    help='run only S seconds of the scenario')
+    p.add_argument('--force-bag', default=None, metavar='BAG',
+                   help="operator replay: the sensor publishes this bag's recorded wrench")
     p.set_defaults(func=cmd_graph)
 
     p = sub.add_parser('bench', help='timing figures: realtime graph at the control rate with'
@@ -42,7 +44,7 @@ def _fresh(path):
     return path
 
 
-def run_and_summarize(config, scenario, controller, mode, out, duration=None):
+def run_and_summarize(config, scenario, controller, mode, out, duration=None, force_bag=None):
     """Run the graph once; return ``(GraphResult, Analysis, LoopTiming)``."""
     from .analysis import analyze
     from .cli import UserError
@@ -53,8 +55,11 @@ def run_and_summarize(config, scenario, controller, mode, out, duration=None):
     for path in (config, scenario):
         if not Path(path).is_file():
             raise UserError(f'{path}: no such file')
+    if force_bag is not None and not Path(force_bag).exists():
+        raise UserError(f'--force-bag {force_bag}: no such bag')
     try:
-        result = run_graph(config, scenario, controller, mode, out, duration_s=duration)
+        result = run_graph(config, scenario, controller, mode, out, duration_s=duration,
+                           force_bag=force_bag)
     except GraphError as exc:
         raise UserError(str(exc)) from None
     bad = {n: c for n, c in result.exit_codes.items() if c not in (0, None)}
@@ -75,7 +80,8 @@ def cmd_graph(args):
     for controller in controllers:
         run_dir = out / controller if len(controllers) > 1 else out
         result, analysis, timing = run_and_summarize(args.config, args.scenario, controller,
-                                                     args.mode, run_dir, args.duration)
+                                                     args.mode, run_dir, args.duration,
+                                                     args.force_bag)
         analyses[controller] = analysis
         print(f'== chisel graph --mode {args.mode} --controller {controller}: bag'
               f' {result.bag_dir}')

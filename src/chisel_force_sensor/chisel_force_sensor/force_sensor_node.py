@@ -25,56 +25,16 @@ from chisel_common.messages import wrench_msg
 from chisel_common.params import ParamSpec
 
 from .parameters import FORCE_SENSOR_PARAMETERS
+from .recorded import read_bag_wrenches
 from .scenario import Scenario, ScenarioError
 
-__all__ = ['ForceSensorNode', 'read_bag_wrenches', 'main']
+__all__ = ['ForceSensorNode', 'main']
 
 NODE_PARAMETERS = FORCE_SENSOR_PARAMETERS + (
     ParamSpec('start_barrier', 'none',
               "Realtime mode: endpoints to wait for before the first sample: 'none',"
               " 'graph', 'graph+recorder' or 'topic=pubs/subs,...'.", read_only=True),
 )
-
-
-def read_bag_wrenches(bag_path, topic):
-    """Return the force/torque of every ``WrenchStamped`` on ``topic`` of a bag, in order.
-
-    Reads the MCAP file(s) of a rosbag2 directory (or one ``.mcap`` file)
-    with the ``mcap`` library, in log-time order.
-
-    Returns
-    -------
-    numpy.ndarray, shape (N, 6)
-
-    Raises
-    ------
-    ValueError
-        If the bag cannot be read or holds no message on ``topic``.
-    """
-    from pathlib import Path
-
-    from mcap.reader import make_reader
-    from rclpy.serialization import deserialize_message
-
-    from chisel_common.messages import wrench_values
-
-    path = Path(bag_path)
-    files = sorted(path.glob('*.mcap')) if path.is_dir() else [path]
-    if not files:
-        raise ValueError(f'bag_path {bag_path!r}: no .mcap file found')
-    rows = []
-    for file in files:
-        try:
-            with open(file, 'rb') as stream:
-                for _, _, message in make_reader(stream).iter_messages(topics=[topic],
-                                                                        log_time_order=True):
-                    rows.append(wrench_values(deserialize_message(message.data,
-                                                                  WrenchStamped)))
-        except Exception as exc:  # mcap raises several types for a damaged file
-            raise ValueError(f'bag_path {str(file)!r}: cannot read ({exc})') from None
-    if not rows:
-        raise ValueError(f'bag_path {bag_path!r}: no message on {topic}')
-    return np.array(rows)
 
 
 class _BagSource:
