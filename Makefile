@@ -17,7 +17,7 @@ RUN := source $(VENV)/bin/activate && source install/setup.bash &&
 
 SOURCES := $(shell find src -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' | sort)
 
-.PHONY: demo test build venv bench clean
+.PHONY: demo test build venv bench bags clean
 
 venv: $(STAMP)
 
@@ -48,7 +48,15 @@ test: build
 	$(RUN) python -m pytest -q -p no:cacheprovider test
 
 bench: build
-	$(RUN) chisel bench
+	rm -rf $(OUT)/bench
+	$(RUN) chisel bench --out $(OUT)/bench
+
+# The sample bags in bags/: the default scenario recorded from the lock-step graph.
+bags: build
+	rm -rf $(OUT)/bags bags/default_conventional bags/default_two_dof
+	$(RUN) chisel graph --mode lockstep --controller both --out $(OUT)/bags
+	cp -r $(OUT)/bags/conventional/bag bags/default_conventional
+	cp -r $(OUT)/bags/two_dof/bag bags/default_two_dof
 
 clean:
 	rm -rf build install log $(OUT)

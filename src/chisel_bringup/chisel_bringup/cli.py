@@ -165,31 +165,43 @@ def cmd_repair(args):
 
 
 def cmd_demo(args):
-    """The README's main job: the default scenario with both controllers, compared."""
-    from .analysis import analyze
+    """The README's main job: the default scenario through the node graph, both controllers.
+
+    Runs the lock-step graph (four node processes and the recorder) with the
+    conventional and then the 2 DOF controller, prints each run's events,
+    error figures and timing, the comparison, and draws the paper's panels of
+    both runs to ``OUT/comparison.png``.
+    """
+    import shutil
+
+    from .graph_cli import run_and_summarize
+    from .plot import plot_run
     from .report import format_analysis, format_comparison
+    from .run_data import read_run
+    from .timing import format_timing
 
     out = Path(args.out)
-    results = {}
+    _load(args)  # validate the config and scenario before starting processes
+    scenario = args.scenario or 'config/scenarios/default.yaml'
+    results, runs = {}, []
     for controller in ('conventional', 'two_dof'):
-        config, scenario = _load(args, controller)
-        bag_dir = out / f'demo_{controller}'
-        if bag_dir.exists():
-            import shutil
-            shutil.rmtree(bag_dir)
-        run = _demo_run(args, config, scenario, controller, bag_dir)
-        results[controller] = analyze(run)
-        print(f'== {controller}: {bag_dir}')
-        print(format_analysis(results[controller]))
+        run_dir = out / f'demo_{controller}'
+        if run_dir.exists():
+            shutil.rmtree(run_dir)  # the demo's own output from an earlier run
+        result, analysis, timing = run_and_summarize(args.config, scenario, controller,
+                                                     'lockstep', run_dir)
+        results[controller] = analysis
+        runs.append(read_run(result.bag_dir))
+        print(f'== {controller}: lock-step graph, {result.num_samples} cycles in'
+              f' {result.run_time_s:.2f} s of stepping; bag {result.bag_dir}')
+        print(format_analysis(analysis))
+        print(format_timing(timing))
     print('== comparison (the paper: 2 DOF tracks the virtual model closer)')
     print(format_comparison(results['conventional'], results['two_dof']))
+    figure = out / 'comparison.png'
+    plot_run(runs, figure, labels=['conventional', '2 DOF'])
+    print(f'figure: {figure}')
     return 0
-
-
-def _demo_run(args, config, scenario, controller, bag_dir):
-    from .simulator import simulate_to_bag
-    return simulate_to_bag(config, scenario.samples(config['drive_sim']['control_period_s']),
-                           bag_dir, custom_data={'chisel.scenario': scenario.name})
 
 
 def build_parser():
