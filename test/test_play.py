@@ -139,3 +139,27 @@ def test_unknown_topic_is_a_one_line_error(dds_env, sim_bag):
                             timeout=60)
     assert result.returncode == 2
     assert result.stderr.strip().count('\n') == 0 and '/nope' in result.stderr
+
+
+def test_play_into_the_recorder_gives_identical_bytes_and_counts(dds_env, sim_bag, tmp_path):
+    from chisel_bringup.bag import read_messages
+    from chisel_bringup.graph import executable
+    from chisel_common import topics
+
+    out = tmp_path / 'rerecorded'
+    recorder = subprocess.Popen(
+        [executable('chisel_bringup', 'recorder'), '--ros-args', '-p', f'output_dir:={out}',
+         '-p', 'topics:=' + ','.join(topics.GRAPH_TOPICS)],
+        env=dds_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        result = run_play(dds_env, sim_bag)
+        assert result.returncode == 0, result.stderr
+        time.sleep(1.0)
+    finally:
+        recorder.send_signal(2)
+        recorder.wait(20)
+    assert recorder.returncode == 0, recorder.stderr.read()
+    for topic in topics.GRAPH_TOPICS:
+        original = [m.data for m in read_messages(sim_bag, topics=[topic])]
+        again = [m.data for m in read_messages(out, topics=[topic])]
+        assert again == original, topic

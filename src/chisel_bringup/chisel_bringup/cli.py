@@ -93,22 +93,27 @@ def cmd_analyze(args):
     from .report import format_analysis, format_comparison
     from .run_data import read_run
 
-    results = []
+    from .timing import format_timing, loop_timing
+
+    results, timings = [], []
     for path in args.bags:
         try:
             results.append(analyze(read_run(path)))
+            timings.append(loop_timing(path))
         except (OSError, ValueError) as exc:
             raise UserError(f'{path}: {exc}') from None
     if args.json:
         from .analysis import compare
-        doc = {'runs': [r.to_dict() for r in results]}
+        doc = {'runs': [dict(r.to_dict(), timing=t.to_dict())
+                        for r, t in zip(results, timings)]}
         if len(results) == 2:
             doc['ratios'] = compare(results[0], results[1])
         print(json.dumps(doc, indent=2))
         return 0
-    for path, result in zip(args.bags, results):
+    for path, result, timing in zip(args.bags, results, timings):
         print(f'== {path}')
         print(format_analysis(result))
+        print(format_timing(timing))
     if len(results) == 2:
         print('== comparison')
         print(format_comparison(results[0], results[1]))

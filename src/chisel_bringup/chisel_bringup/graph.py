@@ -136,7 +136,8 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     out_dir : path-like
         Created; receives ``bag/``, ``logs/`` and ``overrides.yaml``.
     duration_s : float, optional
-        Run only this long (default: the scenario's duration).
+        Run this long (default: the scenario's duration; longer runs go on
+        with the operator's hand off the chisel).
     extra_params : dict, optional
         ``{node: {name: value}}`` added to the generated overrides.
     timeout_s : float
@@ -179,7 +180,9 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         force_bag = Path(force_bag).resolve()
         n = len(read_bag_wrenches(force_bag, WRENCH))
     if duration_s is not None:
-        n = min(n, max(1, int(round(duration_s / dt_s))))
+        # Past the scenario's end the operator has let go (zero force plus
+        # sensor noise), so a benchmark can run longer than the scenario.
+        n = max(1, int(round(duration_s / dt_s)))
     lockstep = mode == 'lockstep'
     common = {'timing_mode': mode}
     if lockstep:
