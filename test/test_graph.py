@@ -2,7 +2,6 @@
 
 import math
 import os
-import time
 
 import numpy as np
 import pytest
@@ -94,7 +93,7 @@ class _Recorder:
 
 
 def _set(node, name, value):
-    from rcl_interfaces.msg import Parameter, ParameterValue
+    from rcl_interfaces.msg import Parameter
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter as P
     client = node.create_client(SetParameters, f'/chisel/{name[0]}/set_parameters')

@@ -9,7 +9,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 WORKSPACE = Path(__file__).resolve().parents[1]
@@ -91,7 +90,8 @@ def test_play_publishes_every_message_with_its_timing(dds_env, sim_bag, rate):
     from sensor_msgs.msg import JointState
     from geometry_msgs.msg import WrenchStamped
 
-    topics = [('/chisel/drive/command', JointState), ('/chisel/force_sensor/wrench', WrenchStamped)]
+    topics = [('/chisel/drive/command', JointState),
+              ('/chisel/force_sensor/wrench', WrenchStamped)]
     listener = RawListener(topics)
     try:
         result = run_play(dds_env, sim_bag, '--rate', str(rate), '--topics',

@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Chisel force display maintainers',
     maintainer_email='maintainers@chisel-force-display.org',
-    description='Conventional and 2 DOF admittance control laws with the phase-lead compensator, command limits and watchdog, and the admittance node.',
+    description=(
+        'Conventional and 2 DOF admittance control laws with the phase-lead compensator, '
+        'command limits and watchdog, and the admittance node.'
+    ),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

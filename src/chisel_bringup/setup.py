@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Chisel force display maintainers',
     maintainer_email='maintainers@chisel-force-display.org',
-    description='In-process simulator, rosbag2 MCAP recording and replay, analysis, and the chisel command line.',
+    description=(
+        'In-process simulator, rosbag2 MCAP recording and replay, analysis, and the '
+        'chisel command line.'
+    ),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Chisel force display maintainers',
     maintainer_email='maintainers@chisel-force-display.org',
-    description='Shared ROS-free helpers (exact ZOH discretization, parameter specs, config loading) and the thin rclpy glue all chisel nodes use.',
+    description=(
+        'Shared ROS-free helpers (exact ZOH discretization, parameter specs, config '
+        'loading) and the thin rclpy glue all chisel nodes use.'
+    ),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Chisel force display maintainers',
     maintainer_email='maintainers@chisel-force-display.org',
-    description='Servo drive simulator (Eq 8) per axis with velocity and travel limits, and the drive_sim node.',
+    description=(
+        'Servo drive simulator (Eq 8) per axis with velocity and travel limits, and the '
+        'drive_sim node.'
+    ),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Chisel force display maintainers',
     maintainer_email='maintainers@chisel-force-display.org',
-    description='Simulated 6-axis force sensor: operator scenarios (YAML) and the force_sensor node publishing WrenchStamped.',
+    description=(
+        'Simulated 6-axis force sensor: operator scenarios (YAML) and the force_sensor '
+        'node publishing WrenchStamped.'
+    ),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

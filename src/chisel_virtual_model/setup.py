@@ -14,7 +14,11 @@ setup(
     zip_safe=True,
     maintainer='Chisel force display maintainers',
     maintainer_email='maintainers@chisel-force-display.org',
-    description='Virtual model of the chiseling operation: low-pass filter, blow detector, supported object, Eq 14 switching, proper and modified models, and the virtual_model node.',
+    description=(
+        'Virtual model of the chiseling operation: low-pass filter, blow detector, '
+        'supported object, Eq 14 switching, proper and modified models, and the '
+        'virtual_model node.'
+    ),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

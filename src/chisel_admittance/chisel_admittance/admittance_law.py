@@ -18,8 +18,6 @@ import numpy as np
 
 from chisel_common.vectors import as_floats
 
-from .phase_lead import PhaseLead
-
 __all__ = ['CONTROLLERS', 'AdmittanceLaw', 'Command']
 
 CONTROLLERS = ('two_dof', 'conventional')

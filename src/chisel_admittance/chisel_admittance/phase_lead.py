@@ -9,7 +9,7 @@ The output at ``t_k`` is ``k alpha e_k + k (1 - alpha) q_k`` (SPEC section 2, st
 import numpy as np
 
 from chisel_common.lti import first_order_zoh
-from chisel_common.vectors import as_floats
+from chisel_common.vectors import array_view, as_floats
 
 __all__ = ['PhaseLead']
 
@@ -47,14 +47,7 @@ class PhaseLead:
         self._n = int(num_channels)
         self.q = [0.0] * self._n
 
-    @property
-    def lag_state(self):
-        """numpy.ndarray: The lag state ``q`` per channel (a copy)."""
-        return np.array(self.q)
-
-    @lag_state.setter
-    def lag_state(self, value):
-        self.q = as_floats(value, self._n)
+    lag_state = array_view('q', 'numpy.ndarray: The lag state ``q`` per channel (a copy).')
 
     def reset(self, value=0.0):
         """Set the lag state ``q``."""

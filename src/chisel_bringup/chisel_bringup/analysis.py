@@ -75,7 +75,9 @@ def _dead_band(run):
 
 
 def _blow_bounds(run):
-    """``[(start_k, end_k), ...]`` of the blows the model detected (``blow_peak_n > 0`` at the end).
+    """``[(start_k, end_k), ...]`` of the blows the model detected.
+
+    A blow is known by ``blow_peak_n > 0`` at its end.
 
     A blow starts at the first sample at or above ``F_d`` after the previous
     blow ended: with the hysteresis the force may dip below ``F_d`` (but not

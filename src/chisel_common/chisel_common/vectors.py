@@ -8,7 +8,7 @@ at 1 kHz inside the nodes. Public attributes still return numpy arrays.
 
 import numpy as np
 
-__all__ = ['as_floats']
+__all__ = ['as_floats', 'array_view']
 
 
 def as_floats(value, n):
@@ -30,3 +30,19 @@ def as_floats(value, n):
     if len(values) != n:
         raise ValueError(f'expected {n} values (one per axis), got {len(values)}')
     return values
+
+
+def array_view(attr, doc):
+    """A property showing the float list ``self.<attr>`` as a numpy array.
+
+    Reading returns a copy as ``numpy.ndarray``; assigning accepts a scalar or
+    a sequence and stores ``self._n`` floats. The owner sets ``self._n`` (the
+    number of axes or channels) before the first assignment.
+    """
+    def get(self):
+        return np.array(getattr(self, attr))
+
+    def put(self, value):
+        setattr(self, attr, as_floats(value, self._n))
+
+    return property(get, put, doc=doc)

@@ -11,7 +11,8 @@ from chisel_common.messages import joint_state_msg, wrench_msg
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
 CASES = [
-    ('sensor_msgs/msg/JointState', JointState, joint_state_msg(5, ('x', 'y', 'z'), velocity=(1, 2, 3))),
+    ('sensor_msgs/msg/JointState', JointState,
+     joint_state_msg(5, ('x', 'y', 'z'), velocity=(1, 2, 3))),
     ('sensor_msgs/msg/JointState', JointState, JointState()),
     ('sensor_msgs/msg/JointState', JointState,
      joint_state_msg(123456789012, ('supported_object', 'contact', 'split'), (0.004, 1, 0), (),

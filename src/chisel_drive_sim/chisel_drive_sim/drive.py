@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from chisel_common.lti import first_order_zoh
-from chisel_common.vectors import as_floats
+from chisel_common.vectors import array_view, as_floats
 
 __all__ = ['Drive', 'DriveStep']
 
@@ -87,6 +87,7 @@ class Drive:
         self._coef = tuple(zip(a.tolist(), (one_minus_a * self.gain).tolist(), cxv.tolist(),
                                (self.gain * (self.dt_s - cxv)).tolist(),
                                self.travel_min_m.tolist(), self.travel_max_m.tolist()))
+        self._n = len(self._coef)
         self.reset()
 
     @property
@@ -94,23 +95,8 @@ class Drive:
         """Number of axes."""
         return len(self._coef)
 
-    @property
-    def position(self):
-        """numpy.ndarray: Position per axis [m] (a copy)."""
-        return np.array(self._x)
-
-    @position.setter
-    def position(self, value):
-        self._x = as_floats(value, self.num_axes)
-
-    @property
-    def velocity(self):
-        """numpy.ndarray: Velocity per axis [m/s] (a copy)."""
-        return np.array(self._v)
-
-    @velocity.setter
-    def velocity(self, value):
-        self._v = as_floats(value, self.num_axes)
+    position = array_view('_x', 'numpy.ndarray: Position per axis [m] (a copy).')
+    velocity = array_view('_v', 'numpy.ndarray: Velocity per axis [m/s] (a copy).')
 
     def reset(self, position_m=None):
         """Put the drive at rest at ``position_m`` (default: the initial position)."""

@@ -3,7 +3,7 @@
 import numpy as np
 
 from chisel_common.lti import first_order_zoh
-from chisel_common.vectors import as_floats
+from chisel_common.vectors import array_view, as_floats
 
 __all__ = ['LowPassFilter']
 
@@ -33,14 +33,7 @@ class LowPassFilter:
         self._n = int(num_channels)
         self.values = [0.0] * self._n
 
-    @property
-    def output(self):
-        """numpy.ndarray: The filter state, ``F_v`` per channel (a copy)."""
-        return np.array(self.values)
-
-    @output.setter
-    def output(self, value):
-        self.values = as_floats(value, self._n)
+    output = array_view('values', 'numpy.ndarray: The filter state, ``F_v`` per channel (a copy).')
 
     def reset(self, value=0.0):
         """Set the filter state (its output) to ``value``."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from chisel_common.lti import zoh_discretize
-from chisel_common.vectors import as_floats
+from chisel_common.vectors import array_view, as_floats
 
 __all__ = ['ModelParameters', 'VirtualModel']
 
@@ -93,23 +93,8 @@ class VirtualModel:
         self.x = [0.0] * self._n
         self.v = [0.0] * self._n
 
-    @property
-    def position(self):
-        """numpy.ndarray: Position per axis [m] (a copy)."""
-        return np.array(self.x)
-
-    @position.setter
-    def position(self, value):
-        self.x = as_floats(value, self._n)
-
-    @property
-    def velocity(self):
-        """numpy.ndarray: Velocity per axis [m/s] (a copy)."""
-        return np.array(self.v)
-
-    @velocity.setter
-    def velocity(self, value):
-        self.v = as_floats(value, self._n)
+    position = array_view('x', 'numpy.ndarray: Position per axis [m] (a copy).')
+    velocity = array_view('v', 'numpy.ndarray: Velocity per axis [m/s] (a copy).')
 
     def reset(self, position_m=0.0, velocity_m_s=0.0):
         """Set the state: position [m] and velocity [m/s] per axis."""

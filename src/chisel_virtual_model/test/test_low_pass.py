@@ -46,7 +46,8 @@ def test_gain_at_cutoff_is_minus_3_db_eq3():
     (a, b), *_ = np.linalg.lstsq(basis, out[late], rcond=None)
     assert np.hypot(a, b) == pytest.approx(1 / np.sqrt(2), rel=1e-3)
     # Phase -45 deg, less half a sample of hold delay.
-    assert np.degrees(np.arctan2(b, a)) == pytest.approx(-45.0 - np.degrees(W_F * DT / 2), abs=0.05)
+    expected = -45.0 - np.degrees(W_F * DT / 2)
+    assert np.degrees(np.arctan2(b, a)) == pytest.approx(expected, abs=0.05)
 
 
 @pytest.mark.parametrize('cutoff', [0.0, -1.0, np.inf, np.nan])
