@@ -48,6 +48,12 @@ def test_signal_finalizes_the_bag(processes, tmp_path, sig):
     assert recorder.wait(10) == 0
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
     assert _decode_all(tmp_path / 'bag')[topics.WRENCH] > 500
+    # Every channel carries the publisher's QoS and the RIHS01 type hash.
+    from chisel_bringup.bag import bag_info, type_description_hash
+    for topic in bag_info(tmp_path / 'bag').topics:
+        assert 'reliability: reliable' in topic.offered_qos_profiles, topic
+        assert topic.type_hash == type_description_hash(topic.type_name)
+        assert topic.type_hash.startswith('RIHS01_')
 
 
 def test_sigkill_then_repair_loses_at_most_the_last_second(processes, tmp_path):

@@ -70,7 +70,7 @@ def cmd_sim(args):
     for controller in controllers:
         config, scenario = _load(args, controller)
         bag_dir = out / controller if len(controllers) > 1 else out
-        _refuse_existing(bag_dir)
+        require_empty_dir(bag_dir)
         t0 = time.perf_counter()
         run = simulate_to_bag(config, _operator_force(args, config, scenario), bag_dir,
                               custom_data={'chisel.scenario': scenario.name})
@@ -82,9 +82,12 @@ def cmd_sim(args):
     return 0
 
 
-def _refuse_existing(bag_dir):
-    if bag_dir.exists() and any(bag_dir.iterdir()):
-        raise UserError(f'{bag_dir} exists and is not empty (choose another --out or remove it)')
+def require_empty_dir(path):
+    """Return ``path`` as a Path; raise :class:`UserError` if it holds anything."""
+    path = Path(path)
+    if path.exists() and any(path.iterdir()):
+        raise UserError(f'{path} exists and is not empty (choose another --out or remove it)')
+    return path
 
 
 def cmd_analyze(args):

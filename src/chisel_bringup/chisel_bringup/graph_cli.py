@@ -36,14 +36,6 @@ def register(sub):
     p.set_defaults(func=cmd_bench)
 
 
-def _fresh(path):
-    from .cli import UserError
-    path = Path(path)
-    if path.exists() and any(path.iterdir()):
-        raise UserError(f'{path} exists and is not empty (choose another --out or remove it)')
-    return path
-
-
 def run_and_summarize(config, scenario, controller, mode, out, duration=None, force_bag=None):
     """Run the graph once; return ``(GraphResult, Analysis, LoopTiming)``."""
     from .analysis import analyze
@@ -75,7 +67,9 @@ def cmd_graph(args):
     from .timing import format_timing
 
     controllers = CONTROLLERS[::-1] if args.controller == 'both' else (args.controller,)
-    out = _fresh(args.out)
+    from .cli import require_empty_dir
+
+    out = require_empty_dir(args.out)
     analyses = {}
     for controller in controllers:
         run_dir = out / controller if len(controllers) > 1 else out
@@ -101,7 +95,9 @@ def cmd_bench(args):
     """Realtime figures with the recorder on, then lock-step speed."""
     from .timing import format_timing
 
-    out = _fresh(args.out)
+    from .cli import require_empty_dir
+
+    out = require_empty_dir(args.out)
     rt, _, timing = run_and_summarize(args.config, args.scenario, 'two_dof', 'realtime',
                                       out / 'realtime', args.duration)
     t0 = time.perf_counter()
