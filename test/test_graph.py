@@ -215,3 +215,11 @@ def test_realtime_run_splits_tissue(tmp_path):
     for topic in topics.GRAPH_TOPICS:
         assert stats[topic]['count'] > 0.5 * result.num_samples, (topic, stats[topic])
     assert run.split.any(), 'the tissue did not split in the realtime run'
+
+
+def test_graph_names_a_node_that_dies(tmp_path):
+    from chisel_bringup.graph import GraphError, run_graph
+    # alpha <= 1 is not a phase lead: the admittance node exits at start-up.
+    with pytest.raises(GraphError, match=r"admittance exited early with code 2.*alpha"):
+        run_graph(CONFIG, SCENARIO, 'two_dof', 'lockstep', tmp_path / 'run',
+                  extra_params={'admittance': {'phase_lead.alpha': 0.5}}, timeout_s=60.0)
