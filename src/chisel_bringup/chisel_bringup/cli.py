@@ -173,7 +173,7 @@ def cmd_repair(args):
 
 
 def cmd_demo(args):
-    """The README's main job: the default scenario through the node graph, both controllers.
+    """Run the README's main job: the default scenario, node graph, both controllers.
 
     Runs the lock-step graph (four node processes and the recorder) with the
     conventional and then the 2 DOF controller, prints each run's events,
@@ -213,7 +213,7 @@ def cmd_demo(args):
 
 
 def build_parser():
-    """The argument parser of ``chisel``."""
+    """Build the argument parser of ``chisel``."""
     parser = argparse.ArgumentParser(prog='chisel', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
 

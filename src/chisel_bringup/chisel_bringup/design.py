@@ -139,7 +139,7 @@ def _axis_index(config, axis):
 
 
 def _blocks(config, axis):
-    """The blocks of one axis as python-control systems with named signals."""
+    """Build the blocks of one axis as python-control systems with named signals."""
     axis, i = _axis_index(config, axis)
     drive, model, adm = config['drive_sim'], config['virtual_model'], config['admittance']
     tm, km = drive['time_constant_s'][i], drive['gain'][i]
@@ -218,7 +218,7 @@ def _response(system, frequencies_rad_s):
 
 
 def loop_design(config, axis=None, frequencies_rad_s=None):
-    """The Fig 11 design of one axis with the configured parameters.
+    """Compute the Fig 11 design of one axis with the configured parameters.
 
     Parameters
     ----------

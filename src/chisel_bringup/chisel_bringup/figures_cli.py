@@ -37,7 +37,7 @@ def _output(path):
 
 
 def cmd_plot(args):
-    """The six panels of one bag, or two bags overlaid."""
+    """Draw the six panels of one bag, or two bags overlaid."""
     from .plot import plot_run
     from .run_data import read_run
 

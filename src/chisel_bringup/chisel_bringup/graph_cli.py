@@ -56,8 +56,8 @@ def run_and_summarize(config, scenario, controller, mode, out, duration=None, fo
         raise UserError(str(exc)) from None
     bad = {n: c for n, c in result.exit_codes.items() if c not in (0, None)}
     if bad:
-        raise UserError('node(s) ended badly: ' + ', '.join(f'{n} (exit {c})'
-                                                           for n, c in bad.items()))
+        ended = ', '.join(f'{n} (exit {c})' for n, c in bad.items())
+        raise UserError(f'node(s) ended badly: {ended}')
     return result, analyze(read_run(result.bag_dir)), loop_timing(result.bag_dir)
 
 
@@ -118,8 +118,8 @@ def cmd_bench(args):
         return 0
     print(f'chisel bench: realtime {args.duration:g} s at the control rate, recorder on')
     print(format_timing(timing))
-    print('  CPU s per process: ' + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_s.items()
-                                               if c is not None))
+    cpu = ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_s.items() if c is not None)
+    print(f'  CPU s per process: {cpu}')
     print('  targets (SPEC 9): p99 < 1 ms, < 0.1 % stale cycles, 0 lost samples')
     lk = figures['lockstep']
     print(f'lock-step, default scenario: {lk["steps"]} steps in {lk["stepping_s"]:.2f} s'

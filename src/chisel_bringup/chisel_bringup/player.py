@@ -100,7 +100,7 @@ def schedule(messages, start_offset_ns=0, rate=1.0):
 
 
 def qos_from_metadata(text, depth_floor=1000):
-    """An rclpy QoSProfile from a bag's ``offered_qos_profiles`` (first profile).
+    """Build an rclpy QoSProfile from a bag's ``offered_qos_profiles`` (first profile).
 
     Reliability and durability are the recorded ones; history is keep-last
     with at least ``depth_floor`` so that a burst of played messages is not

@@ -62,7 +62,7 @@ def _runs_and_labels(runs, labels):
 
 
 def _run_colors(runs):
-    """A colour per run: by controller when the controllers differ, else by position."""
+    """Pick a colour per run: by controller when they differ, else by position."""
     controllers = [r.meta.get('controller') for r in runs]
     if len(set(controllers)) == len(runs) and all(c in CONTROLLER_COLORS for c in controllers):
         return [CONTROLLER_COLORS[c] for c in controllers]
@@ -111,7 +111,7 @@ def _unique_times(times, tol_s=5e-4):
 
 
 def plot_run(runs, path, *, labels=None, axis=None):
-    """The paper's six panels (Fig 13/14) of one run, or of two overlaid.
+    """Draw the paper's six panels (Fig 13/14) of one run, or of two overlaid.
 
     (a) operator force raw and filtered, (b) velocity command, (c) velocity of
     the reference (proper model on the raw force) and of the drive, (d)

@@ -74,7 +74,7 @@ class RunData:
 
 
 def bag_custom_data(config, controller, source):
-    """The facts analysis needs from a bag, stored in its metadata ``custom_data``."""
+    """Return the facts analysis needs from a bag, for its metadata ``custom_data``."""
     model = config['virtual_model']
     return {
         'chisel.controller': controller,

@@ -22,7 +22,7 @@ __all__ = ['Simulation', 'period_ns']
 
 
 def period_ns(config):
-    """The control period in integer nanoseconds."""
+    """Return the control period in integer nanoseconds."""
     return int(round(config['drive_sim']['control_period_s'] * 1e9))
 
 

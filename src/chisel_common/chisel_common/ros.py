@@ -223,7 +223,7 @@ def realtime_qos(depth=100):
 
 
 def qos_profile(timing_mode, subscription=False):
-    """The graph's QoS for ``'lockstep'`` or ``'realtime'``.
+    """Return the graph's QoS for ``'lockstep'`` or ``'realtime'``.
 
     In realtime a control node's *subscriptions* keep only the latest
     ``REALTIME_SUBSCRIPTION_DEPTH`` samples: when a node falls behind (two
@@ -242,7 +242,7 @@ REALTIME_SUBSCRIPTION_DEPTH = 2
 
 # ------------------------------------------------------------------ start barrier
 def graph_endpoints(recorder=False, lockstep=True):
-    """Expected ``{topic: (publishers, subscriptions)}`` of the standard graph.
+    """Return the expected ``{topic: (publishers, subscriptions)}`` of the standard graph.
 
     Parameters
     ----------
@@ -418,7 +418,7 @@ def stamp_ns(stamp):
 
 
 def make_executor():
-    """The executor of every node process (module docstring: why this one)."""
+    """Return the executor of every node process (module docstring: why this one)."""
     if os.environ.get('CHISEL_EXECUTOR', 'events') == 'single':
         return SingleThreadedExecutor()
     from rclpy.experimental import EventsExecutor

@@ -33,7 +33,7 @@ def as_floats(value, n):
 
 
 def array_view(attr, doc):
-    """A property showing the float list ``self.<attr>`` as a numpy array.
+    """Make a property showing the float list ``self.<attr>`` as a numpy array.
 
     Reading returns a copy as ``numpy.ndarray``; assigning accepts a scalar or
     a sequence and stores ``self._n`` floats. The owner sets ``self._n`` (the

@@ -43,8 +43,8 @@ def read_bag_wrenches(bag_path, topic):
     for file in files:
         try:
             with open(file, 'rb') as stream:
-                for _, _, message in make_reader(stream).iter_messages(topics=[topic],
-                                                                        log_time_order=True):
+                reader = make_reader(stream)
+                for _, _, message in reader.iter_messages(topics=[topic], log_time_order=True):
                     msg = deserialize_message(message.data, WrenchStamped)
                     rows.setdefault(ns_from_stamp(msg.header.stamp), wrench_values(msg))
         except Exception as exc:  # mcap raises several types for a damaged file

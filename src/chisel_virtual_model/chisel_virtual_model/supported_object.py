@@ -95,7 +95,7 @@ class SupportedObject:
         return 0.0 <= self.position_m <= self.width_m
 
     def on_blow(self, peak_n, drive_position_m):
-        """A blow of ``peak_n`` ended with the drive at ``drive_position_m``.
+        """Apply a blow of ``peak_n`` that ended with the drive at ``drive_position_m``.
 
         Returns
         -------

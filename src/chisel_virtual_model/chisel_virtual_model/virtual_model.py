@@ -45,7 +45,7 @@ class ModelParameters:
                 raise ValueError(f'{name} must be finite and {bound}, got {value}')
 
     def without_spring(self):
-        """The same mass and damper with ``k = 0`` (the modified model, Eq 19/20)."""
+        """Return the same mass and damper with ``k = 0`` (modified model, Eq 19/20)."""
         return ModelParameters(self.mass_kg, self.damping_ns_m, 0.0)
 
     def discretize(self, dt_s):
