@@ -25,7 +25,9 @@ def _start(processes, tmp_path, name='bag'):
     # A realtime sensor at 1 kHz and the recorder on its wrench topic.
     processes.start('force_sensor', '-p', 'timing_mode:=realtime')
     recorder = processes.start('recorder', '-p', f'output_dir:={tmp_path / name}',
-                               '-p', f'topics:={topics.WRENCH}', params_file=False)
+                               '-p', f'topics:={topics.WRENCH}',
+                               '-p', 'custom_data:=chisel.controller=two_dof;chisel.note=kill',
+                               params_file=False)
     return recorder
 
 
@@ -74,3 +76,7 @@ def test_sigkill_then_repair_loses_at_most_the_last_second(processes, tmp_path):
     # everything but the last second (less a 10 % allowance for a loaded
     # machine's timer) is on disk.
     assert counts[topics.WRENCH] >= 0.9 * 1000 * (recorded_for - 1.0), counts
+    # The run facts survive: they are written at the start of the file too.
+    from chisel_bringup.bag import bag_info
+    assert bag_info(bag_dir).custom_data == {'chisel.controller': 'two_dof',
+                                             'chisel.note': 'kill'}

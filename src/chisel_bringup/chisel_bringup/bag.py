@@ -38,7 +38,7 @@ import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Message, MessageIndex, Schema
+from mcap.records import Channel, Chunk, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -90,6 +90,11 @@ _QOS_POLICIES = {
                    5: 'best_available'},
 }
 _QOS_DURATIONS = ('deadline', 'lifespan', 'liveliness_lease_duration')
+
+
+#: Name of the MCAP metadata record that carries ``custom_data`` from the start
+#: of the file (metadata.yaml and the rosbag2 record only exist after close).
+CUSTOM_DATA_RECORD = 'chisel_custom_data'
 
 
 class BagError(OSError):
@@ -508,8 +513,9 @@ class BagWriter:
         Chunk compression; all three are read by rosbag2, Foxglove and rosbags.
     custom_data : dict of str to str, optional
         Written as rosbag2's ``custom_data`` in ``metadata.yaml`` and the
-        ``rosbag2`` record (run facts: controller, scenario...). A repaired bag
-        loses it: it is written at close.
+        ``rosbag2`` record at close (run facts: controller, scenario...), and
+        as a ``chisel_custom_data`` metadata record right after the header, so
+        that :func:`repair_bag` restores it after a crash.
 
     Raises
     ------
@@ -564,6 +570,9 @@ class BagWriter:
                 use_chunking=True, use_statistics=True, use_summary_offsets=True,
                 enable_crcs=True)
             self._writer.start(profile=MCAP_PROFILE, library=LIBRARY)
+            if self._custom_data:
+                # Also up front, so that a repaired bag keeps the run facts.
+                self._writer.add_metadata(CUSTOM_DATA_RECORD, self._custom_data)
         except OSError as error:
             self._file.close()
             raise BagError(f'cannot write bag {self._mcap_path}: {error}') from error
@@ -1096,10 +1105,16 @@ class RepairResult:
 
 
 def _finalized_stats(mcap_path):
-    """Return file stats and topics of a finalized file, or ``None`` if unfinalized."""
+    """Return stats, topics and custom data of a finalized file, or ``None`` if unfinalized."""
     try:
         with open(mcap_path, 'rb') as stream:
-            summary = make_reader(stream).get_summary()
+            reader = make_reader(stream)
+            summary = reader.get_summary()
+            custom_data = {}
+            if summary is not None and summary.statistics is not None:
+                for record in reader.iter_metadata():
+                    if record.name == CUSTOM_DATA_RECORD:
+                        custom_data = dict(record.metadata)
     except Exception:  # noqa: BLE001 - a torn tail can fail to parse in any way
         return None
     if summary is None or summary.statistics is None:
@@ -1112,7 +1127,7 @@ def _finalized_stats(mcap_path):
             channel_id, 0)))
     entry = (mcap_path.name, stats.message_start_time, stats.message_end_time,
              stats.message_count)
-    return entry, topics
+    return entry, topics, custom_data
 
 
 def _channel_topic(channel, schema, count):
@@ -1128,7 +1143,10 @@ def _channel_topic(channel, schema, count):
 
 
 def _recover_file(mcap_path, keep_original):
-    """Rewrite an unfinalized MCAP file from its complete chunks; return stats."""
+    """Rewrite an unfinalized MCAP file from its complete chunks.
+
+    Returns ``(entry, topics, discarded_bytes, custom_data, original_path)``.
+    """
     temp_path = mcap_path.with_name(mcap_path.name + '.repair-tmp')
     original_path = mcap_path.with_name(mcap_path.name + '.orig')
     if keep_original and original_path.exists():
@@ -1138,6 +1156,7 @@ def _recover_file(mcap_path, keep_original):
     start_ns = end_ns = None
     total = 0
     good_end = 0
+    custom_data = {}
     try:
         source = open(mcap_path, 'rb')
         target = open(temp_path, 'wb')
@@ -1167,6 +1186,9 @@ def _recover_file(mcap_path, keep_original):
                             item.topic, item.message_encoding,
                             new_schema_ids.get(item.schema_id, 0), dict(item.metadata))
                         counts[item.id] = 0
+                    elif isinstance(item, Metadata) and item.name == CUSTOM_DATA_RECORD:
+                        custom_data = dict(item.metadata)
+                        writer.add_metadata(item.name, custom_data)
                     elif isinstance(item, Message) and item.channel_id in new_channel_ids:
                         writer.add_message(new_channel_ids[item.channel_id], item.log_time,
                                            item.data, item.publish_time, item.sequence)
@@ -1189,7 +1211,7 @@ def _recover_file(mcap_path, keep_original):
             topics[channel_id] = _channel_topic(
                 channel, schemas.get(channel.schema_id), counts[channel_id])
         entry = (mcap_path.name, start_ns or 0, end_ns or 0, total)
-        metadata = _bag_metadata([entry], list(topics.values()))
+        metadata = _bag_metadata([entry], list(topics.values()), custom_data)
         try:
             writer.flush()
             _add_rosbag2_record(writer, metadata)
@@ -1211,7 +1233,7 @@ def _recover_file(mcap_path, keep_original):
         _fsync_dir(mcap_path.parent)
     except OSError as error:
         raise BagError(f'cannot replace {mcap_path} by its repaired copy: {error}') from error
-    return entry, list(topics.values()), size - good_end, (
+    return entry, list(topics.values()), size - good_end, custom_data, (
         str(original_path) if keep_original else None)
 
 
@@ -1252,18 +1274,20 @@ def repair_bag(bag_dir, *, keep_original=True):
     if not mcap_paths:
         raise ValueError(f'no .mcap file in bag directory {bag_dir}')
     entries, all_topics, originals = [], {}, []
+    custom_data = {}
     discarded = 0
     rewritten = False
     for mcap_path in mcap_paths:
         finalized = _finalized_stats(mcap_path)
         if finalized is None:
-            entry, topics, tail, original = _recover_file(mcap_path, keep_original)
+            entry, topics, tail, custom, original = _recover_file(mcap_path, keep_original)
             rewritten = True
             discarded += tail
             if original:
                 originals.append(original)
         else:
-            entry, topics = finalized
+            entry, topics, custom = finalized
+        custom_data.update(custom)
         entries.append(entry)
         for topic in topics:
             if topic.name in all_topics:
@@ -1271,7 +1295,8 @@ def repair_bag(bag_dir, *, keep_original=True):
             else:
                 all_topics[topic.name] = topic
     if rewritten or not (bag_dir / 'metadata.yaml').is_file():
-        _write_metadata_yaml(bag_dir, _bag_metadata(entries, list(all_topics.values())))
+        _write_metadata_yaml(bag_dir, _bag_metadata(entries, list(all_topics.values()),
+                                                    custom_data))
     return RepairResult(
         bag_dir=str(bag_dir),
         rewritten=rewritten,

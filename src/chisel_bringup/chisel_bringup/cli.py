@@ -165,7 +165,7 @@ def cmd_repair(args):
     except (OSError, ValueError) as exc:
         raise UserError(f'{args.bag}: {exc}') from None
     print(f'chisel bag repair: {result.bag_dir}: {result.message_count} messages recovered'
-          f' ({"rewritten" if result.rewritten else "already finalized; metadata written"},'
+          f' ({"rewritten" if result.rewritten else "the .mcap was complete, not rewritten"},'
           f' {result.discarded_bytes} trailing bytes dropped)')
     for topic, count in sorted(result.topic_message_counts.items()):
         print(f'  {topic}: {count}')
