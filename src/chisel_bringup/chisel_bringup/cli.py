@@ -10,16 +10,11 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ['main']
+from .cli_common import UserError, require_empty_dir
+
+__all__ = ['main', 'UserError']
 
 CONTROLLERS = ('two_dof', 'conventional')
-
-
-class UserError(Exception):
-    """A problem with the user's input; printed as one line, exit code 2.
-
-    Subcommand modules raise it too (``from .cli import UserError``).
-    """
 
 
 def _common(p, out=True):
@@ -80,14 +75,6 @@ def cmd_sim(args):
               f' in {elapsed:.2f} s -> {bag_dir}')
         print(format_analysis(analyze(run)))
     return 0
-
-
-def require_empty_dir(path):
-    """Return ``path`` as a Path; raise :class:`UserError` if it holds anything."""
-    path = Path(path)
-    if path.exists() and any(path.iterdir()):
-        raise UserError(f'{path} exists and is not empty (choose another --out or remove it)')
-    return path
 
 
 def cmd_analyze(args):

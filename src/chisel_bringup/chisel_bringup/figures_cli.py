@@ -6,13 +6,14 @@ other subcommands start fast.
 
 import math
 
+from .cli_common import UserError
+
 __all__ = ['register']
 
 DEFAULT_CONFIG = 'config/chisel.yaml'
 
 
 def _user_error(message):
-    from .cli import UserError   # here, not at the top: cli imports this module
     return UserError(message)
 
 

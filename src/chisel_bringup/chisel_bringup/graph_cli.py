@@ -4,6 +4,8 @@ import json
 import time
 from pathlib import Path
 
+from .cli_common import UserError, require_empty_dir
+
 __all__ = ['register']
 
 CONTROLLERS = ('two_dof', 'conventional')
@@ -39,7 +41,6 @@ def register(sub):
 def run_and_summarize(config, scenario, controller, mode, out, duration=None, force_bag=None):
     """Run the graph once; return ``(GraphResult, Analysis, LoopTiming)``."""
     from .analysis import analyze
-    from .cli import UserError
     from .graph import GraphError, run_graph
     from .run_data import read_run
     from .timing import loop_timing
@@ -67,8 +68,6 @@ def cmd_graph(args):
     from .timing import format_timing
 
     controllers = CONTROLLERS[::-1] if args.controller == 'both' else (args.controller,)
-    from .cli import require_empty_dir
-
     out = require_empty_dir(args.out)
     analyses = {}
     for controller in controllers:
@@ -94,8 +93,6 @@ def cmd_graph(args):
 def cmd_bench(args):
     """Realtime figures with the recorder on, then lock-step speed."""
     from .timing import format_timing
-
-    from .cli import require_empty_dir
 
     out = require_empty_dir(args.out)
     rt, _, timing = run_and_summarize(args.config, args.scenario, 'two_dof', 'realtime',

@@ -1,0 +1,42 @@
+"""`chisel graph` and `chisel bench` as a user types them (real processes, real DDS)."""
+
+import json
+import subprocess
+import sys
+
+from conftest import CONFIG, SCENARIO, WORKSPACE
+
+
+def _chisel(*args, timeout=300):
+    return subprocess.run([sys.executable, '-m', 'chisel_bringup.cli', *args], cwd=WORKSPACE,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_graph_prints_events_errors_and_timing(tmp_path):
+    result = _chisel('graph', '--config', str(CONFIG), '--scenario', str(SCENARIO),
+                     '--mode', 'lockstep', '--duration', '2.0', '--out', str(tmp_path / 'g'))
+    assert result.returncode == 0, result.stderr
+    out = result.stdout
+    assert 'controller: two_dof' in out and 'cycles: 2000' in out
+    assert 'timing (lockstep)' in out and 'lost samples 0' in out
+    assert (tmp_path / 'g' / 'bag' / 'metadata.yaml').is_file()
+
+
+def test_graph_refuses_a_missing_scenario(tmp_path):
+    result = _chisel('graph', '--scenario', str(tmp_path / 'nope.yaml'), '--out',
+                     str(tmp_path / 'g'))
+    assert result.returncode == 2
+    assert result.stderr.strip().count('\n') == 0 and 'nope.yaml' in result.stderr
+
+
+def test_bench_reports_every_figure(tmp_path):
+    result = _chisel('bench', '--config', str(CONFIG), '--scenario', str(SCENARIO),
+                     '--duration', '2.0', '--json', '--out', str(tmp_path / 'b'))
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(result.stdout)
+    rt, lk = figures['realtime'], figures['lockstep']
+    assert rt['sensor_samples'] >= 1500
+    assert set(rt['latency_s']) == {'p50', 'p99', 'p99.9', 'max'}
+    assert set(rt['cpu_s']) == {'force_sensor', 'virtual_model', 'admittance', 'drive_sim',
+                                'recorder'}
+    assert lk['steps'] == 7500 and lk['steps_per_s'] > 0
