@@ -7,7 +7,6 @@ side only sleeps and publishes.
 """
 
 from dataclasses import dataclass, field
-import importlib
 import time
 
 import yaml
@@ -129,11 +128,6 @@ def qos_from_metadata(text, depth_floor=1000):
                       durability=durability)
 
 
-def _message_class(type_name):
-    pkg, kind, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
-
-
 def play(bag_path, options=None, *, should_stop=lambda: False):
     """Publish the bag's messages with their recorded timing; return :class:`PlayStats`.
 
@@ -148,6 +142,8 @@ def play(bag_path, options=None, *, should_stop=lambda: False):
     from rclpy.duration import Duration
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
+
+    from chisel_common.messages import message_class
 
     options = options or PlayOptions()
     info = bag_info(bag_path)
@@ -166,7 +162,7 @@ def play(bag_path, options=None, *, should_stop=lambda: False):
         pubs = {}
         for name in selected:
             topic = by_name[name]
-            pubs[name] = node.create_publisher(_message_class(topic.type_name),
+            pubs[name] = node.create_publisher(message_class(topic.type_name),
                                                options.remaps.get(name, name),
                                                qos_from_metadata(topic.offered_qos_profiles))
         clock_pub = node.create_publisher(Clock, '/clock', 10) if options.clock_hz else None

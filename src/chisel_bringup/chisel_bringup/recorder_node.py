@@ -7,12 +7,12 @@ publishers (``get_publishers_info_by_topic``). The bag is finalized on
 SIGINT/SIGTERM, or by itself after ``stop_after_cycles`` cycles.
 """
 
-import importlib
 import time
 
 from rclpy.node import Node
 
 from chisel_common import ros, topics
+from chisel_common.messages import message_class
 from chisel_common.params import ParamSpec
 
 from .bag import BagWriter
@@ -39,11 +39,6 @@ RECORDER_PARAMETERS = (
               'Realtime mode: keep recording this long after the last cycle [s].',
               min=0.0, max=60.0, read_only=True),
 )
-
-
-def _message_class(type_name):
-    package, _, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 class RecorderNode(Node):
@@ -84,7 +79,7 @@ class RecorderNode(Node):
         for topic in names:
             # /diagnostics publishers use the default QoS; keep-last 100 suffices.
             topic_qos = ros.realtime_qos() if topic == topics.DIAGNOSTICS else qos
-            self.create_subscription(_message_class(topics.TOPIC_TYPES[topic]), topic,
+            self.create_subscription(message_class(topics.TOPIC_TYPES[topic]), topic,
                                      self._callback(topic), topic_qos, raw=True)
 
     def _callback(self, topic):

@@ -5,6 +5,7 @@ in-process simulator builds byte-identical messages to the nodes'.
 """
 
 from array import array
+import importlib
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -12,11 +13,28 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 __all__ = [
-    'stamp_from_ns', 'ns_from_stamp', 'wrench_msg', 'wrench_values', 'joint_state_msg',
-    'joint_field',
+    'message_class', 'stamp_from_ns', 'ns_from_stamp', 'wrench_msg', 'wrench_values',
+    'joint_state_msg', 'joint_field',
 ]
 
 _NS = 1_000_000_000
+
+
+def message_class(type_name):
+    """Return the Python class of ``'pkg/msg/Type'`` (imports the message package).
+
+    Raises
+    ------
+    ValueError
+        If the name is not ``pkg/msg/Type`` or the type is not installed.
+    """
+    parts = type_name.split('/')
+    if len(parts) != 3:
+        raise ValueError(f'message type {type_name!r}: expected pkg/msg/Type')
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
+    except (ImportError, AttributeError):
+        raise ValueError(f'message type {type_name!r} is not installed') from None
 
 
 def stamp_from_ns(t_ns):
