@@ -21,7 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.messages import joint_field
+from chisel_common.messages import joint_field, ns_from_stamp
 
 from .messages import command_msg
 from .parameters import ADMITTANCE_PARAMETERS, make_admittance_law
@@ -88,13 +88,13 @@ class AdmittanceNode(Node):
     def _on_reference(self, msg):
         x_ref = self._field(msg, 'position', topics.AXES)
         if x_ref is not None:
-            self._reference[ros.stamp_ns(msg.header.stamp)] = x_ref
+            self._reference[ns_from_stamp(msg.header.stamp)] = x_ref
             self._input_arrived()
 
     def _on_feedforward(self, msg):
         v = self._field(msg, 'velocity', topics.FEEDFORWARD_JOINTS)
         if v is not None:
-            self._feedforward[ros.stamp_ns(msg.header.stamp)] = (v[:3], v[3:])
+            self._feedforward[ns_from_stamp(msg.header.stamp)] = (v[:3], v[3:])
             self._input_arrived()
 
     def _on_state(self, msg):
@@ -102,7 +102,7 @@ class AdmittanceNode(Node):
         if x_d is None:
             return
         if self.mode == 'lockstep':
-            self._state[ros.stamp_ns(msg.header.stamp)] = x_d
+            self._state[ns_from_stamp(msg.header.stamp)] = x_d
             self._input_arrived()
         else:
             self._latest_state = x_d

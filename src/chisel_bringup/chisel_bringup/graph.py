@@ -336,14 +336,9 @@ def summarize(bag_dir):
     Returns
     -------
     dict
-        ``{topic: {'count': n, 'rate_hz': r}}`` from the receive times.
+        ``{topic: {'count': n, 'rate_hz': r}}`` from the receive times (the
+        bag's message index, via :func:`~chisel_bringup.bag.bag_info`).
     """
-    from .bag import read_messages
-    times = {}
-    for m in read_messages(bag_dir):
-        times.setdefault(m.topic, []).append(m.log_time_ns)
-    out = {}
-    for topic, ts in times.items():
-        span = (ts[-1] - ts[0]) * 1e-9 if len(ts) > 1 else 0.0
-        out[topic] = {'count': len(ts), 'rate_hz': (len(ts) - 1) / span if span else 0.0}
-    return out
+    from .bag import bag_info
+    return {t.name: {'count': t.message_count, 'rate_hz': t.rate_hz or 0.0}
+            for t in bag_info(bag_dir).topics}

@@ -52,7 +52,7 @@ from chisel_common.params import NAMESPACE, ParameterError
 __all__ = [
     'NAMESPACE', 'StartupError', 'ParameterHandler', 'declare_parameters', 'qos_profile',
     'lockstep_qos', 'realtime_qos', 'graph_endpoints', 'parse_endpoints', 'format_endpoints',
-    'GraphBarrier', 'LatencyStats', 'Diagnostics', 'make_executor', 'main', 'stamp_ns',
+    'GraphBarrier', 'LatencyStats', 'Diagnostics', 'make_executor', 'main',
 ]
 
 _FLOAT_MAX = sys.float_info.max
@@ -412,11 +412,6 @@ def _fmt(value):
 
 
 # ------------------------------------------------------------------ helpers
-def stamp_ns(stamp):
-    """Integer nanoseconds of a ``builtin_interfaces/Time``."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 def make_executor():
     """Return the executor of every node process (module docstring: why this one)."""
     if os.environ.get('CHISEL_EXECUTOR', 'events') == 'single':

@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.messages import joint_field, stamp_from_ns
+from chisel_common.messages import joint_field, ns_from_stamp, stamp_from_ns
 from chisel_common.params import ParamSpec
 
 from .messages import joint_states_msg
@@ -100,7 +100,7 @@ class DriveSimNode(Node):
 
     # ---------------------------------------------------------------- commands
     def _on_command(self, msg):
-        t_ns = ros.stamp_ns(msg.header.stamp)
+        t_ns = ns_from_stamp(msg.header.stamp)
         try:
             u = joint_field(msg, 'velocity', topics.AXES)
         except ValueError:

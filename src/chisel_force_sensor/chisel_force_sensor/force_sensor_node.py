@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from chisel_common import ros, topics
-from chisel_common.messages import wrench_msg
+from chisel_common.messages import ns_from_stamp, wrench_msg
 from chisel_common.params import ParamSpec
 
 from .parameters import FORCE_SENSOR_PARAMETERS
@@ -98,7 +98,7 @@ class ForceSensorNode(Node):
         self.pub.publish(wrench_msg(t_ns, self.source.sample(k, self.dt_s), self.frame_id))
 
     def _on_clock(self, msg):
-        step = ros.stamp_ns(msg.clock) // self.dt_ns
+        step = ns_from_stamp(msg.clock) // self.dt_ns
         last = step + self.params.values['lookahead_samples']
         while self.next_k <= last:
             self._publish(self.next_k, self.next_k * self.dt_ns)

@@ -20,7 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.messages import joint_field, wrench_values
+from chisel_common.messages import joint_field, ns_from_stamp, wrench_values
 
 from .messages import feedforward_msg, reference_msg, tissue_msg
 from .parameters import VIRTUAL_MODEL_PARAMETERS, make_chiseling_model
@@ -68,7 +68,7 @@ class VirtualModelNode(Node):
 
     # ---------------------------------------------------------------- inputs
     def _on_wrench(self, msg):
-        t_ns = ros.stamp_ns(msg.header.stamp)
+        t_ns = ns_from_stamp(msg.header.stamp)
         force = wrench_values(msg)[:3]
         if self.mode == 'lockstep':
             self._wrench[t_ns] = force
@@ -91,7 +91,7 @@ class VirtualModelNode(Node):
             self.bad_messages += 1
             return
         if self.mode == 'lockstep':
-            self._state[ros.stamp_ns(msg.header.stamp)] = x_d
+            self._state[ns_from_stamp(msg.header.stamp)] = x_d
             self._compute_ready()
         else:
             self._latest_state = x_d
