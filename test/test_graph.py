@@ -217,9 +217,13 @@ def test_realtime_run_splits_tissue(tmp_path):
     assert run.split.any(), 'the tissue did not split in the realtime run'
 
 
-def test_graph_names_a_node_that_dies(tmp_path):
+@pytest.mark.parametrize('shape, process', [('processes', 'admittance'),
+                                            ('container', 'container')])
+def test_graph_names_a_node_that_dies(tmp_path, shape, process):
     from chisel_bringup.graph import GraphError, run_graph
-    # alpha <= 1 is not a phase lead: the admittance node exits at start-up.
-    with pytest.raises(GraphError, match=r"admittance exited early with code 2.*alpha"):
-        run_graph(CONFIG, SCENARIO, 'two_dof', 'lockstep', tmp_path / 'run',
+    # alpha <= 1 is not a phase lead: the admittance node exits at start-up;
+    # in the container its one-line reason names it.
+    with pytest.raises(GraphError, match=rf"{process} exited early with code 2.*"
+                       r"admittance: parameter 'phase_lead.alpha'"):
+        run_graph(CONFIG, SCENARIO, 'two_dof', 'lockstep', tmp_path / 'run', shape=shape,
                   extra_params={'admittance': {'phase_lead.alpha': 0.5}}, timeout_s=60.0)

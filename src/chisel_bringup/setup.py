@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'chisel = chisel_bringup.cli:main',
             'recorder = chisel_bringup.recorder_node:main',
+            'container = chisel_bringup.container:main',
         ],
     },
 )

@@ -15,20 +15,22 @@ is never non-finite: the core returns zero on non-finite input, and the node
 checks again before publishing.
 """
 
-import numpy as np
+import math
+
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.messages import joint_field, ns_from_stamp
+from chisel_common.sync import StampJoin
+from chisel_common.wire import CdrError, FEEDFORWARD, JOINT_STATES, REFERENCE
 
-from .messages import command_msg
+from .messages import command_bytes
 from .parameters import ADMITTANCE_PARAMETERS, make_admittance_law
 
 __all__ = ['AdmittanceNode', 'main']
 
-_PROPER = topics.FEEDFORWARD_JOINTS[3:]
+_NUM_AXES = len(topics.AXES)
 
 
 class AdmittanceNode(Node):
@@ -38,31 +40,41 @@ class AdmittanceNode(Node):
         super().__init__('admittance', namespace=kwargs.pop('namespace', ros.NAMESPACE),
                          **kwargs)
         self.law = None
+        self._watchdog_timer = None
         self.params = ros.ParameterHandler(self, ADMITTANCE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
+        self._now_ns = ros.clock_ns(self)
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub_command = self.create_publisher(JointState, topics.COMMAND, qos)
-        self.create_subscription(JointState, topics.REFERENCE, self._on_reference, sub_qos)
-        self.create_subscription(JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, sub_qos)
+        ros.subscribe(self, JointState, topics.REFERENCE, self._on_reference, sub_qos, raw=True)
+        ros.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
+                      raw=True)
+        ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos, raw=True)
         self.cycles = 0
         self.rejected_inputs = 0
         self.watchdog_trips = 0
         self.watchdog_cycles = 0
         self.bad_messages = 0
-        self._reference = {}
-        self._feedforward = {}
-        self._state = {}
+        lockstep = self.mode == 'lockstep'
+        # Lock-step: reference k, feed-forward k and drive state k; realtime:
+        # the newest reference/feed-forward pair, with the latest drive state.
+        self._join = StampJoin(('state', 'reference', 'feedforward') if lockstep else
+                               ('reference', 'feedforward'), newest_only=not lockstep)
         self._latest_state = None
         self._latest_state_rx_ns = None
         self._last_input_rx_ns = None
         self._tripped = False
+        self._zero = [0.0] * _NUM_AXES
         self.latency = ros.LatencyStats()
         if self.mode == 'realtime':
-            period = self.params.values['watchdog.timeout_s'] / 2.0
-            self.create_timer(period, self._watchdog)
+            self._watchdog_timer = ros.create_loop_timer(self, self._watchdog_period_s(),
+                                                         self._watchdog, order=2)
         ros.Diagnostics(self, self._health)
+
+    def _watchdog_period_s(self, values=None):
+        # Checked twice per timeout, so a stale input is caught within 1.5 timeouts.
+        return (values or self.params.values)['watchdog.timeout_s'] / 2.0
 
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
@@ -76,62 +88,48 @@ class AdmittanceNode(Node):
             law.blend = old.blend
             law.select(values['controller'])
         self.law = law
+        if changed and 'watchdog.timeout_s' in changed and self._watchdog_timer is not None:
+            # The check's period follows a live change of the timeout.
+            self._watchdog_timer.timer_period_ns = int(self._watchdog_period_s(values) * 1e9)
 
     # ---------------------------------------------------------------- inputs
-    def _field(self, msg, field, names):
+    def _decode(self, layout, data, field, names=None):
         try:
-            return joint_field(msg, field, names)
-        except ValueError:
+            return layout.decode(data, field, names)
+        except CdrError:
             self.bad_messages += 1
-            return None
+            return None, None
 
-    def _on_reference(self, msg):
-        x_ref = self._field(msg, 'position', topics.AXES)
-        if x_ref is not None:
-            self._reference[ns_from_stamp(msg.header.stamp)] = x_ref
-            self._input_arrived()
+    def _on_reference(self, data):
+        t_ns, x_ref = self._decode(REFERENCE, data, 'position')
+        if t_ns is not None:
+            self._input_arrived('reference', t_ns, x_ref)
 
-    def _on_feedforward(self, msg):
-        v = self._field(msg, 'velocity', topics.FEEDFORWARD_JOINTS)
-        if v is not None:
-            self._feedforward[ns_from_stamp(msg.header.stamp)] = (v[:3], v[3:])
-            self._input_arrived()
+    def _on_feedforward(self, data):
+        t_ns, v = self._decode(FEEDFORWARD, data, 'velocity')
+        if t_ns is not None:
+            self._input_arrived('feedforward', t_ns, (v[:_NUM_AXES], v[_NUM_AXES:]))
 
-    def _on_state(self, msg):
-        x_d = self._field(msg, 'position', topics.AXES)
-        if x_d is None:
+    def _on_state(self, data):
+        t_ns, x_d = self._decode(JOINT_STATES, data, 'position', topics.AXES)
+        if t_ns is None:
             return
         if self.mode == 'lockstep':
-            self._state[ns_from_stamp(msg.header.stamp)] = x_d
-            self._input_arrived()
+            self._input_arrived('state', t_ns, x_d)
         else:
             self._latest_state = x_d
-            self._latest_state_rx_ns = self.get_clock().now().nanoseconds
+            self._latest_state_rx_ns = self._now_ns()
 
-    def _input_arrived(self):
+    def _input_arrived(self, name, t_ns, value):
+        ready = self._join.put(name, t_ns, value)
         if self.mode == 'lockstep':
-            while self._state:
-                t_ns = min(self._state)
-                if t_ns not in self._reference or t_ns not in self._feedforward:
-                    return
-                self._compute(t_ns, self._reference.pop(t_ns), self._feedforward.pop(t_ns),
-                              self._state.pop(t_ns))
+            for t, (x_d, x_ref, ff) in ready:
+                self._compute(t, x_ref, ff, x_d)
             return
-        # realtime: pair reference and feed-forward by stamp; drop older halves
-        # (their partner was lost, or came first and has been used).
-        common = set(self._reference) & set(self._feedforward)
-        if not common:
-            if len(self._reference) + len(self._feedforward) > 20:
-                self._reference.clear()
-                self._feedforward.clear()
+        if not ready:
             return
-        t_ns = max(common)
-        x_ref = self._reference.pop(t_ns)
-        ff = self._feedforward.pop(t_ns)
-        for buf in (self._reference, self._feedforward):
-            for old in [t for t in buf if t < t_ns]:
-                del buf[old]
-        now = self.get_clock().now().nanoseconds
+        t_ns, (x_ref, ff) = ready[0]
+        now = self._now_ns()
         self._last_input_rx_ns = now
         if self._latest_state is None:
             return
@@ -141,17 +139,17 @@ class AdmittanceNode(Node):
             return
         self._tripped = False
         self._compute(t_ns, x_ref, ff, self._latest_state)
-        self.latency.add((self.get_clock().now().nanoseconds - t_ns) * 1e-9)
+        self.latency.add((self._now_ns() - t_ns) * 1e-9)
 
     def _compute(self, t_ns, x_ref, ff, x_d):
         cmd = self.law.step(x_ref, x_d, ff[0], ff[1])
-        u = cmd.velocity_m_s
-        if cmd.rejected or not np.all(np.isfinite(u)):
+        u = cmd.velocity_m_s.tolist()
+        if cmd.rejected or not all(map(math.isfinite, u)):
             self.rejected_inputs += 1
-            u = np.zeros_like(u)
+            u = self._zero
             self.get_logger().warning('non-finite controller input: command zero',
                                       throttle_duration_sec=1.0)
-        self.pub_command.publish(command_msg(t_ns, u))
+        self.pub_command.publish(command_bytes(t_ns, u))
         self.cycles += 1
 
     # ---------------------------------------------------------------- watchdog
@@ -162,12 +160,12 @@ class AdmittanceNode(Node):
                                       throttle_duration_sec=1.0)
         self._tripped = True
         self.watchdog_cycles += 1
-        self.pub_command.publish(command_msg(t_ns, np.zeros(len(topics.AXES))))
+        self.pub_command.publish(command_bytes(t_ns, self._zero))
 
     def _watchdog(self):
         if self._last_input_rx_ns is None:
             return  # not started: the drive holds zero on its own
-        now = self.get_clock().now().nanoseconds
+        now = self._now_ns()
         timeout_ns = self.params.values['watchdog.timeout_s'] * 1e9
         state_age = now - (self._latest_state_rx_ns or 0)
         if now - self._last_input_rx_ns > timeout_ns or state_age > timeout_ns:

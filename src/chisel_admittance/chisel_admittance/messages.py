@@ -2,10 +2,16 @@
 
 from chisel_common.messages import joint_state_msg
 from chisel_common.topics import AXES
+from chisel_common.wire import COMMAND
 
-__all__ = ['command_msg']
+__all__ = ['command_msg', 'command_bytes']
 
 
 def command_msg(t_ns, velocity_m_s):
     """Velocity command per axis; position and effort mean nothing here and stay empty."""
     return joint_state_msg(t_ns, AXES, velocity=velocity_m_s)
+
+
+def command_bytes(t_ns, velocity_m_s):
+    """Return the CDR bytes of :func:`command_msg` (the hot path publishes bytes)."""
+    return COMMAND.encode(t_ns, velocity_m_s)

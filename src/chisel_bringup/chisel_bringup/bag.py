@@ -554,6 +554,7 @@ class BagWriter:
         self._sequences = {}
         self._message_count = 0
         self._flushed_message_count = 0
+        self._unsynced_count = 0
         self._start_ns = None
         self._end_ns = None
         self._closed = False
@@ -701,11 +702,13 @@ class BagWriter:
                 if now - self._last_flush >= self._flush_interval_s:
                     self._flush_locked(now)
 
-    def flush(self):
-        """Close the current chunk and flush and fsync the file now.
+    def flush(self, sync=True):
+        """Close the current chunk and flush (and with ``sync``, fsync) the file now.
 
         Call it from a timer when messages may stop arriving: :meth:`write` only
-        checks the flush interval when a message comes in.
+        checks the flush interval when a message comes in. A caller that must
+        not block on the disk flushes with ``sync=False`` and calls
+        :meth:`sync` from another thread (``fsync`` releases the GIL).
 
         Raises
         ------
@@ -714,7 +717,30 @@ class BagWriter:
         """
         with self._lock:
             self._check_open()
-            self._flush_locked(time.monotonic())
+            if sync:
+                self._flush_locked(time.monotonic())
+                return
+            try:
+                self._writer.flush()
+            except OSError as error:
+                raise self._fail(error) from error
+            self._last_flush = time.monotonic()
+            self._unsynced_count = self._message_count
+
+    def sync(self):
+        """Fsync what :meth:`flush` wrote; safe to call from another thread.
+
+        Raises
+        ------
+        BagError
+            If the fsync fails.
+        """
+        count = self._unsynced_count
+        try:
+            os.fsync(self._file.fileno())
+        except (OSError, ValueError) as error:  # ValueError: closed meanwhile
+            raise BagError(f'cannot sync bag {self._mcap_path}: {error}') from error
+        self._flushed_message_count = max(self._flushed_message_count, count)
 
     def close(self):
         """Finalize the MCAP file (summary, footer) and write ``metadata.yaml``.

@@ -1,4 +1,13 @@
-"""Run the four-node graph and the recorder as processes, supervised (``chisel graph``).
+"""Run the four-node graph and the recorder, supervised (``chisel graph``).
+
+Two deployment shapes (docs/graph.md, "Deployment shapes"):
+
+container (default)
+    One ``container`` process composes the four nodes and the recorder under
+    one executor (the recorder's writer thread does the disk work).
+processes
+    Each node and the recorder in its own process, as started by hand with
+    ``ros2 run``.
 
 Executables are resolved exactly as ``ros2 run`` does, through the ament index:
 ``get_package_prefix(pkg) + '/lib/<pkg>/<exe>'``. Each process gets
@@ -36,7 +45,8 @@ from chisel_common.topics import GRAPH_TOPICS
 from .config import load_config
 from .run_data import bag_custom_data
 
-__all__ = ['GraphError', 'GraphResult', 'NODES', 'executable', 'run_graph', 'summarize']
+__all__ = ['GraphError', 'GraphResult', 'NODES', 'SHAPES', 'executable', 'run_graph',
+           'summarize']
 
 #: (package, executable, node name) in start order; the recorder first, so it
 #: is matched by the time the data flows.
@@ -48,6 +58,9 @@ NODES = (
     ('chisel_drive_sim', 'drive_sim', 'drive_sim'),
 )
 
+
+#: Deployment shapes of :func:`run_graph`.
+SHAPES = ('container', 'processes')
 
 #: Lock-step runs publish /clock at every this many steps (see run_graph).
 LOCKSTEP_CLOCK_EVERY = 10
@@ -122,7 +135,8 @@ def _stop(procs, timeout_s=5.0):
 
 def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
               out_dir='graph_run', *, duration_s=None, extra_params=None, timeout_s=120.0,
-              env=None, on_started=None, margin_s=2.0, force_bag=None):
+              env=None, on_started=None, margin_s=2.0, force_bag=None, shape='container',
+              recorder='composed'):
     """Start the graph, run the scenario to its end, stop everything, return the result.
 
     Parameters
@@ -153,6 +167,10 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     force_bag : path-like, optional
         Operator replay: the sensor publishes the wrench recorded in this bag
         (``source: bag``) instead of the scenario; the run has its length.
+    shape : {'container', 'processes'}
+        One container process for the graph, or one process per node.
+    recorder : {'composed', 'process'}
+        Container shape: the recorder in the container, or in its own process.
 
     Returns
     -------
@@ -165,6 +183,10 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     """
     from chisel_force_sensor.scenario import Scenario
 
+    if shape not in SHAPES:
+        raise ValueError(f'shape must be one of {SHAPES}, got {shape!r}')
+    if recorder not in ('composed', 'process'):
+        raise ValueError(f"recorder must be 'composed' or 'process', got {recorder!r}")
     config_path = Path(config_path).resolve()
     scenario_path = Path(scenario_path).resolve()
     out_dir = Path(out_dir).resolve()
@@ -216,58 +238,69 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
 
     result = GraphResult(bag_dir=bag_dir, out_dir=out_dir, mode=mode, controller=controller,
                          num_samples=n)
+    launches = _launches(shape, recorder)
+    # The process holding the recorder ends the run (the recorder is done).
+    finisher = next(name for name, nodes in launches if 'recorder' in nodes)
     procs = {}
     logs = []
     t0 = time.monotonic()
     try:
-        for package, exe, node in NODES:
-            args = [executable(package, exe), '--ros-args']
-            if node != 'recorder':
+        for name, nodes in launches:
+            if name == 'container':
+                args = [executable('chisel_bringup', 'container'), '--nodes', ','.join(nodes)]
+            else:
+                package, exe, _ = next(entry for entry in NODES if entry[2] == name)
+                args = [executable(package, exe)]
+            args.append('--ros-args')
+            if name != 'recorder':
                 args += ['--params-file', str(config_path)]
             args += ['--params-file', str(overrides)]
-            log_path = out_dir / 'logs' / f'{node}.log'
+            log_path = out_dir / 'logs' / f'{name}.log'
             log = open(log_path, 'w')
             logs.append(log)
-            result.logs[node] = log_path
-            # The recorder is off the control path and buffers (keep-all in
-            # lock-step, deep keep-last in realtime): it yields the CPU to the ring.
-            nice = (lambda: os.nice(RECORDER_NICE)) if node == 'recorder' else None
-            procs[node] = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
+            for node in nodes:
+                result.logs[node] = log_path
+            result.logs[name] = log_path
+            # A recorder process is off the control path and buffers (keep-all
+            # in lock-step, deep keep-last in realtime): it yields the CPU.
+            nice = (lambda: os.nice(RECORDER_NICE)) if name == 'recorder' else None
+            procs[name] = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
                                            env=env, start_new_session=True,
                                            preexec_fn=nice)
-            result.pids[node] = procs[node].pid
+            result.pids[name] = procs[name].pid
         if on_started is not None:
             on_started(procs)
         deadline = t0 + timeout_s
         if not lockstep:
             deadline = min(deadline, t0 + n * dt_s + margin_s + 10.0)
-        recorder = procs['recorder']
-        while recorder.poll() is None:
-            for node, proc in procs.items():
+        last = procs[finisher]
+        while last.poll() is None:
+            for name, proc in procs.items():
                 code = proc.poll()
-                if node != 'recorder' and code is not None and on_started is None:
-                    raise GraphError(f'{node} exited early with code {code}; see '
-                                     f'{result.logs[node]}: {_tail(result.logs[node])}')
+                if name != finisher and code is not None and on_started is None:
+                    raise GraphError(f'{name} exited early with code {code}; see '
+                                     f'{result.logs[name]}: {_tail(result.logs[name])}')
             if time.monotonic() > deadline:
                 raise GraphError(f'graph run timed out after {timeout_s:.0f} s; logs in '
                                  f'{out_dir / "logs"}')
             time.sleep(0.05)
         result.wall_time_s = time.monotonic() - t0
-        if recorder.returncode != 0:
-            raise GraphError(f'recorder exited with code {recorder.returncode}; see '
-                             f'{result.logs["recorder"]}: {_tail(result.logs["recorder"])}')
+        if last.returncode != 0:
+            raise GraphError(f'{finisher} exited early with code {last.returncode}; see '
+                             f'{result.logs[finisher]}: {_tail(result.logs[finisher])}')
     finally:
-        result.cpu_s = {node: _cpu_s(p.pid) for node, p in procs.items()}
-        _stop([p for node, p in procs.items() if node != 'recorder'])
-        _stop([p for node, p in procs.items() if node == 'recorder'])
+        result.cpu_s = {name: _cpu_s(p.pid) for name, p in procs.items()}
+        _stop([p for name, p in procs.items() if name != finisher])
+        _stop([p for name, p in procs.items() if name == finisher])
         for log in logs:
             log.close()
-        result.exit_codes = {node: p.returncode for node, p in procs.items()}
-        for node, cpu in result.cpu_s.items():
+        result.exit_codes = {name: p.returncode for name, p in procs.items()}
+        for name, cpu in result.cpu_s.items():
             if cpu is None:
-                result.cpu_s[node] = _logged_cpu_s(result.logs[node])
+                result.cpu_s[name] = _logged_cpu_s(result.logs[name])
     if lockstep:
-        result.run_time_s = _lockstep_wall_time(result.logs['drive_sim'])
+        result.run_time_s = _lockstep_wall_time(result.logs['drive_sim'],
+                                                result.logs['recorder'])
     else:
         try:
             from .bag import read_messages
@@ -279,22 +312,36 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     return result
 
 
+def _launches(shape, recorder):
+    """``[(process name, node names)]`` in start order."""
+    order = [node for _, _, node in NODES]
+    if shape == 'processes':
+        return [(node, (node,)) for node in order]
+    composed = tuple(n for n in order if n != 'recorder' or recorder == 'composed')
+    launches = [('container', composed)]
+    if recorder == 'process':
+        launches.insert(0, ('recorder', ('recorder',)))
+    return launches
+
+
 _LOG_TIME = re.compile(r'\[(\d+\.\d+)\]')
 
 
-def _lockstep_wall_time(drive_log):
+def _lockstep_wall_time(drive_log, recorder_log):
     # The bag's receive times are sim time in lock-step; the drive logs (in
-    # wall time, as rcutils does) when it starts the clock and when it is done.
+    # wall time, as rcutils does) when it starts the clock, the recorder when
+    # it holds every cycle (the two may share one container log).
     start = end = None
     try:
-        for line in Path(drive_log).read_text().splitlines():
-            m = _LOG_TIME.search(line)
-            if not m:
-                continue
-            if 'starting the clock' in line:
-                start = float(m.group(1))
-            elif 'steps done' in line:
-                end = float(m.group(1))
+        for path in dict.fromkeys((drive_log, recorder_log)):
+            for line in Path(path).read_text().splitlines():
+                m = _LOG_TIME.search(line)
+                if not m:
+                    continue
+                if 'starting the clock' in line:
+                    start = float(m.group(1))
+                elif 'cycles recorded' in line:
+                    end = float(m.group(1))
     except OSError:
         return 0.0
     return end - start if start is not None and end is not None else 0.0

@@ -5,8 +5,19 @@ Subscribes with ``raw=True`` (no decode), writes with :class:`BagWriter`;
 bag on its first message, with the offered QoS and RIHS01 type hash of its
 publishers (``get_publishers_info_by_topic``). The bag is finalized on
 SIGINT/SIGTERM, or by itself after ``stop_after_cycles`` cycles.
+
+Under :func:`chisel_common.ros.run_nodes` (its own process, or composed in
+the graph's container) the subscription callbacks only queue ``(topic, bytes,
+time)``; the MCAP work is the process's idle work, done on the executor's
+thread between control cycles and stopped before the next deadline, in 64 KiB
+chunks (a chunk closes in about 0.5 ms). Every second the chunk is closed and
+the file flushed there, and a small thread fsyncs it (``fsync`` releases the
+GIL, so the control loop never waits for the disk). Built outside run_nodes
+(a test), it writes in the callback. docs/graph.md, "Where the recorder runs".
 """
 
+import collections
+import threading
 import time
 
 from rclpy.node import Node
@@ -15,7 +26,13 @@ from chisel_common import ros, topics
 from chisel_common.messages import message_class
 from chisel_common.params import ParamSpec
 
-from .bag import BagWriter
+from .bag import DEFAULT_CHUNK_SIZE, BagWriter
+
+#: Chunk size of a recorder writing as idle work: closing one costs ~0.5 ms.
+IDLE_CHUNK_SIZE = 64 * 1024
+
+#: Flush (close the chunk, write, fsync) at least this often [s].
+FLUSH_INTERVAL_S = 1.0
 
 __all__ = ['RecorderNode', 'main']
 
@@ -66,7 +83,11 @@ class RecorderNode(Node):
                                        f" 'key=value;...', got {item!r}")
             custom[key.strip()] = value.strip()
         try:
-            self.writer = BagWriter(p['output_dir'], custom_data=custom)
+            # Queued writes flush on their own schedule (_idle_write).
+            queued = ros.control_loop() is not None
+            self.writer = BagWriter(p['output_dir'], custom_data=custom,
+                                    chunk_size=IDLE_CHUNK_SIZE if queued else DEFAULT_CHUNK_SIZE,
+                                    flush_interval_s=None if queued else 1.0)
         except (ValueError, OSError) as exc:
             raise ros.StartupError(f"recorder: parameter 'output_dir': {exc}") from None
         qos = ros.lockstep_qos() if self.mode == 'lockstep' else ros.realtime_qos(depth=1000)
@@ -76,45 +97,104 @@ class RecorderNode(Node):
         self.done = False
         self._stop_at = None
         self._stop_after = p['stop_after_cycles']
+        self._queue = collections.deque()
+        self._loop = ros.control_loop()
+        self._last_flush = time.monotonic()
+        self._sync_request = threading.Event()
+        self._closing = False
+        self._syncer = None
+        if self._loop is not None:
+            self._loop.add_idle_work(self._idle_write)
+            self._syncer = threading.Thread(target=self._sync_loop, name='bag_sync',
+                                            daemon=True)
+            self._syncer.start()
         for topic in names:
             # /diagnostics publishers use the default QoS; keep-last 100 suffices.
             topic_qos = ros.realtime_qos() if topic == topics.DIAGNOSTICS else qos
-            self.create_subscription(message_class(topics.TOPIC_TYPES[topic]), topic,
-                                     self._callback(topic), topic_qos, raw=True)
+            ros.subscribe(self, message_class(topics.TOPIC_TYPES[topic]), topic,
+                          self._callback(topic), topic_qos, raw=True)
 
     def _callback(self, topic):
+        queue = self._queue
+        counts = self.counts
+        now_ns = ros.clock_ns(self)
+        inline = self._loop is None
+
         def on_message(data):
-            now = self.get_clock().now().nanoseconds
-            try:
-                if topic not in self._added:
-                    self._add_topic(topic)
-                self.writer.write(topic, data, now)
-            except OSError as exc:  # BagError: disk full, file gone...
-                # The recorder is off the control path: it reports and drops,
-                # the graph keeps running.
-                self.write_errors += 1
-                self.get_logger().error(f'cannot record {topic}: {exc}',
-                                        throttle_duration_sec=5.0)
-                return
-            self.counts[topic] += 1
+            if topic not in self._added:
+                # Once per topic, in the executor's thread (it asks the graph).
+                self._add_topic(topic)
+            queue.append((topic, data, now_ns()))
+            if inline:
+                self._drain()
+            counts[topic] += 1
             if self._stop_after:
                 self._check_stop()
         return on_message
+
+    def _idle_write(self, until_ns):
+        """Write queued messages until ``until_ns`` (system clock); return if any remain."""
+        queue = self._queue
+        while queue and time.time_ns() < until_ns:
+            self._write(*queue.popleft())
+        if not queue and time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S \
+                and time.time_ns() < until_ns:
+            self._last_flush = time.monotonic()
+            try:
+                self.writer.flush(sync=False)
+                self._sync_request.set()
+            except (OSError, ValueError) as exc:
+                self._report(exc)
+        return bool(queue)
+
+    def _sync_loop(self):
+        while not self._closing:
+            if self._sync_request.wait(0.5):
+                self._sync_request.clear()
+                try:
+                    self.writer.sync()
+                except OSError as exc:
+                    self._report(exc)
+
+    def _drain(self):
+        queue = self._queue
+        while queue:
+            self._write(*queue.popleft())
+
+    def _write(self, topic, data, t_ns):
+        try:
+            if data is None:
+                profiles, type_hash = t_ns
+                self.writer.add_topic(topic, topics.TOPIC_TYPES[topic],
+                                      qos_profiles=profiles, type_hash=type_hash)
+            else:
+                self.writer.write(topic, data, t_ns)
+        except OSError as exc:  # BagError: disk full, file gone...
+            self._report(exc, topic)
+
+    def _report(self, exc, topic=None):
+        # The recorder is off the control path: it reports and drops, the
+        # graph keeps running.
+        self.write_errors += 1
+        what = f'cannot record {topic}' if topic else 'cannot flush the bag'
+        self.get_logger().error(f'{what}: {exc}', throttle_duration_sec=5.0)
 
     def _add_topic(self, topic):
         infos = self.get_publishers_info_by_topic(topic)
         profiles = [i.qos_profile for i in infos] or None
         hashes = [str(i.topic_type_hash) for i in infos if i.topic_type_hash]
         type_hash = hashes[0] if hashes and hashes[0].startswith('RIHS01_') else None
-        self.writer.add_topic(topic, topics.TOPIC_TYPES[topic], qos_profiles=profiles,
-                              type_hash=type_hash)
         self._added.add(topic)
+        # Queued like a message, so the writer thread registers the channel
+        # before the topic's first message.
+        self._queue.append((topic, None, (profiles, type_hash)))
 
     def _check_stop(self):
         n = self._stop_after
         if self.mode == 'lockstep':
             if all(self.counts.get(t, n) >= n for t in topics.GRAPH_TOPICS):
                 self.done = True
+                self.get_logger().info(f'lockstep: all {n} cycles recorded')
             return
         if self._stop_at is None and self.counts.get(topics.WRENCH, 0) >= n:
             self._stop_at = time.monotonic() + self.params.values['stop_linger_s']
@@ -122,7 +202,11 @@ class RecorderNode(Node):
             self.done = True
 
     def close(self):
-        """Finalize the bag (idempotent)."""
+        """Write what is queued and finalize the bag (idempotent)."""
+        self._closing = True
+        if self._syncer is not None:
+            self._syncer.join()
+        self._drain()
         self.writer.close()
         self.get_logger().info(f'bag finalized: {self.writer.bag_dir} '
                                f'({self.writer.message_count} messages)')

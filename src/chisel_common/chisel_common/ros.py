@@ -44,15 +44,16 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 from chisel_common import topics
 from chisel_common.params import NAMESPACE, ParameterError
 
 __all__ = [
-    'NAMESPACE', 'StartupError', 'ParameterHandler', 'declare_parameters', 'qos_profile',
-    'lockstep_qos', 'realtime_qos', 'graph_endpoints', 'parse_endpoints', 'format_endpoints',
-    'GraphBarrier', 'LatencyStats', 'Diagnostics', 'make_executor', 'main',
+    'NAMESPACE', 'StartupError', 'ParameterHandler', 'declare_parameters',
+    'parameter_overrides', 'qos_profile', 'lockstep_qos', 'realtime_qos', 'graph_endpoints',
+    'parse_endpoints', 'format_endpoints', 'GraphBarrier', 'LatencyStats', 'Diagnostics',
+    'make_executor', 'realtime_scheduling', 'ControlLoop', 'LoopTimer', 'create_loop_timer',
+    'control_loop', 'subscribe', 'run_nodes', 'main',
 ]
 
 _FLOAT_MAX = sys.float_info.max
@@ -123,7 +124,7 @@ def declare_parameters(node, specs):
     StartupError
         One line naming the node and the parameter.
     """
-    overrides = getattr(node, '_parameter_overrides', {})
+    overrides = parameter_overrides(node)
     values = {}
     for spec in specs:
         raw = overrides[spec.name].value if spec.name in overrides else spec.default
@@ -142,6 +143,28 @@ def declare_parameters(node, specs):
         # warns instead of failing; a typo in the node's own section shows here.
         node.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
     return values
+
+
+def parameter_overrides(node):
+    """Return ``{name: Parameter}`` given to ``node`` by ``--params-file`` and ``-p``.
+
+    rclpy 7.1.6 keeps them in the private ``Node._parameter_overrides`` (the
+    public API only applies them while declaring, which would bypass the
+    spec's validation and its one-line message). If a later rclpy renames it,
+    every parameter file would be silently ignored: fail loudly instead.
+
+    Raises
+    ------
+    StartupError
+        If this rclpy has no such attribute.
+    """
+    try:
+        overrides = node._parameter_overrides
+    except AttributeError:
+        raise StartupError(
+            f'{node.get_name()}: this rclpy has no Node._parameter_overrides; chisel cannot'
+            ' read --params-file values (tested with rclpy 7.1.6)') from None
+    return overrides
 
 
 class ParameterHandler:
@@ -340,20 +363,32 @@ class GraphBarrier:
 
 # ------------------------------------------------------------------ health
 class LatencyStats:
-    """Latencies of a run [s]; percentiles for the diagnostics.
+    """Latencies of a run [s] in a histogram: constant-time ``add`` and ``summary``.
 
-    Keeps every value up to ``capacity`` (10 min at 1 kHz by default), then the
-    latest ``capacity``: the bench wants figures over the whole run.
+    1 us bins up to ``range_s``; latencies beyond are kept exactly (rare), so
+    percentiles are exact to 1 us and taking them costs the same after ten
+    seconds as after ten hours: the nodes report them on ``/diagnostics`` at
+    5 Hz from the 1 kHz thread, where sorting every value would stall a cycle
+    longer and longer as a run goes on.
     """
 
-    def __init__(self, capacity=600_000):
-        self._values = np.zeros(capacity)
+    def __init__(self, range_s=0.02):
+        self._bins = np.zeros(int(round(range_s * 1e6)), dtype=np.int64)
+        self._size = self._bins.size
+        self._beyond = []
         self._n = 0
+        self._max = 0.0
 
     def add(self, value_s):
-        """Record one latency [s]."""
-        self._values[self._n % self._values.size] = value_s
+        """Record one latency [s] (negative values count as 0)."""
+        i = int(value_s * 1e6)
+        if i < self._size:
+            self._bins[i if i > 0 else 0] += 1
+        else:
+            self._beyond.append(value_s)
         self._n += 1
+        if value_s > self._max:
+            self._max = value_s
 
     @property
     def count(self):
@@ -361,13 +396,26 @@ class LatencyStats:
         return self._n
 
     def summary(self):
-        """``{'p50': ..., 'p99': ..., 'p99.9': ..., 'max': ...}`` in seconds (empty if none)."""
+        """``{'p50': ..., 'p99': ..., 'p99.9': ..., 'max': ...}`` in seconds (empty if none).
+
+        Nearest-rank percentiles; within the histogram, the upper edge of the
+        1 us bin holding the rank (capped at the maximum).
+        """
         if self._n == 0:
             return {}
-        v = self._values[:min(self._n, self._values.size)]
-        p50, p99, p999 = np.percentile(v, [50.0, 99.0, 99.9])
-        return {'p50': float(p50), 'p99': float(p99), 'p99.9': float(p999),
-                'max': float(v.max())}
+        cumulative = np.cumsum(self._bins)
+        in_bins = int(cumulative[-1])
+        beyond = sorted(self._beyond)
+        out = {}
+        for key, q in (('p50', 0.5), ('p99', 0.99), ('p99.9', 0.999)):
+            rank = max(1, int(np.ceil(q * self._n)))
+            if rank <= in_bins:
+                i = int(np.searchsorted(cumulative, rank))
+                out[key] = min((i + 1) * 1e-6, self._max)
+            else:
+                out[key] = beyond[rank - in_bins - 1]
+        out['max'] = self._max
+        return out
 
 
 class Diagnostics:
@@ -420,6 +468,261 @@ def make_executor():
     return EventsExecutor()
 
 
+class _RclTimer:
+    """An rcl timer with the :class:`LoopTimer` interface (a node outside run_nodes)."""
+
+    def __init__(self, node, period_s, callback):
+        self._timer = node.create_timer(period_s, callback)
+
+    @property
+    def timer_period_ns(self):
+        """Period [ns]; assigning changes it."""
+        return self._timer.timer_period_ns
+
+    @timer_period_ns.setter
+    def timer_period_ns(self, value):
+        self._timer.timer_period_ns = int(value)
+
+    def current_deadline_ns(self, now_ns):
+        """Deadline [ns] of the call in progress (the one before the next)."""
+        return now_ns + (self._timer.time_until_next_call() or 0) - self._timer.timer_period_ns
+
+    def cancel(self):
+        """Stop calling."""
+        self._timer.cancel()
+
+
+class LoopTimer:
+    """A periodic callback of a :class:`ControlLoop`, on absolute deadlines.
+
+    Deadlines are the multiples of the period on the system clock (the ROS
+    clock of a realtime node), so timers of the same period in one process
+    fire in the same wake-up, in their ``order``.
+    """
+
+    def __init__(self, period_ns, callback, order):
+        self._period_ns = int(period_ns)
+        self.callback = callback
+        self.order = order
+        self.deadline_ns = None
+        self.cancelled = False
+
+    @property
+    def timer_period_ns(self):
+        """Period [ns]; assigning changes it from the next deadline on."""
+        return self._period_ns
+
+    @timer_period_ns.setter
+    def timer_period_ns(self, value):
+        self._period_ns = int(value)
+        self.deadline_ns = None
+
+    def current_deadline_ns(self, now_ns):
+        """Deadline [ns] of the call in progress."""
+        return self.deadline_ns
+
+    def cancel(self):
+        """Stop calling."""
+        self.cancelled = True
+
+
+class ControlLoop:
+    """The periodic callbacks and the idle work of a process, on the executor's thread.
+
+    Why not rcl timers: the ``EventsExecutor`` runs its timers on a thread of
+    their own that hands each expiry to the executor's thread, two context
+    switches per tick, and each costs tens of microseconds on a virtual
+    machine. Here the executor's thread sleeps in ``spin_once`` exactly until
+    the next deadline and calls the due timers itself: one wake-up per period
+    for the sensor and the drive together (docs/graph.md, "Timers that keep
+    time").
+
+    Idle work (the recorder's disk writes) runs on the same thread when no
+    subscription callback is ready, and stops before the next deadline: no
+    second Python thread competes for the GIL with the control loop.
+    """
+
+    #: Idle work stops this long before the next timer deadline [ns].
+    IDLE_MARGIN_NS = 150_000
+    #: Without timers (lock-step), idle work gets this slice [ns] ...
+    IDLE_SLICE_NS = 2_000_000
+    #: ... at the latest after this many callbacks in a row.
+    IDLE_EVERY = 100
+
+    def __init__(self, clock_ns=time.time_ns):
+        self._clock_ns = clock_ns
+        self._timers = []
+        self._idle = []
+        #: Subscription callbacks run so far (see :func:`subscribe`).
+        self.activity = 0
+
+    def create_timer(self, period_s, callback, order=0):
+        """Add a :class:`LoopTimer` calling ``callback()`` every ``period_s``."""
+        timer = LoopTimer(int(round(period_s * 1e9)), callback, order)
+        self._timers.append(timer)
+        self._timers.sort(key=lambda t: t.order)
+        return timer
+
+    def add_idle_work(self, work):
+        """Call ``work(until_ns)`` when idle; it returns whether work remains.
+
+        ``work`` should stop at ``until_ns`` (on this loop's clock).
+        """
+        self._idle.append(work)
+
+    def fire_due(self, now_ns):
+        """Call every timer whose deadline has passed; return the next deadline [ns]."""
+        nxt = None
+        for timer in self._timers:
+            if timer.cancelled:
+                continue
+            if timer.deadline_ns is None:
+                timer.deadline_ns = (now_ns // timer.timer_period_ns + 1) * timer.timer_period_ns
+            elif timer.deadline_ns <= now_ns:
+                timer.callback()
+                period = timer.timer_period_ns
+                # The next deadline after now; the ones slept through are the
+                # callback's to catch up (TickSchedule).
+                timer.deadline_ns += period * ((now_ns - timer.deadline_ns) // period + 1)
+            if timer.deadline_ns is not None and (nxt is None or timer.deadline_ns < nxt):
+                nxt = timer.deadline_ns
+        return nxt
+
+    def run_idle(self, until_ns):
+        """Run the idle work until ``until_ns``; return whether any remains."""
+        more = False
+        for work in self._idle:
+            more = work(until_ns) or more
+        return more
+
+    def spin(self, executor, running, max_wait_s=0.1):
+        """Spin ``executor``, fire the timers and run idle work while ``running()``.
+
+        ``running`` is checked before each wait (at least every ``max_wait_s``),
+        not between the callbacks of a cycle.
+        """
+        clock = self._clock_ns
+        busy = 0
+        while True:
+            nxt = self.fire_due(clock())
+            before = self.activity
+            executor.spin_once(timeout_sec=0.0)
+            if self.activity != before and (nxt is not None or busy < self.IDLE_EVERY):
+                busy += 1
+                continue  # callbacks are flowing: the cycle is not done yet
+            busy = 0
+            if self._idle:
+                until = clock() + self.IDLE_SLICE_NS if nxt is None else \
+                    nxt - self.IDLE_MARGIN_NS
+                if self.run_idle(until) and nxt is None:
+                    continue
+            if not running():
+                return
+            wait = max_wait_s if nxt is None else (nxt - clock()) * 1e-9
+            executor.spin_once(timeout_sec=min(max(wait, 0.0), max_wait_s))
+
+
+_LOOP = None
+
+
+def control_loop():
+    """Return the :class:`ControlLoop` of this process (None outside :func:`run_nodes`)."""
+    return _LOOP
+
+
+def clock_ns(node):
+    """Return a callable giving the node's ROS time in integer nanoseconds.
+
+    Without sim time the ROS clock is the system clock, and ``time.time_ns``
+    reads it about ten times faster than ``node.get_clock().now()`` (the
+    1 kHz paths read it several times a cycle).
+    """
+    if node.get_parameter('use_sim_time').value:
+        clock = node.get_clock()
+        return lambda: clock.now().nanoseconds
+    return time.time_ns
+
+
+def subscribe(node, msg_type, topic, callback, qos, raw=False):
+    """``node.create_subscription`` whose calls the process's control loop counts.
+
+    The loop runs idle work only when no subscription callback is ready; a
+    callback made here tells it one ran.
+    """
+    loop = _LOOP
+    if loop is None:
+        return node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+
+    def counted(msg):
+        loop.activity += 1
+        callback(msg)
+    return node.create_subscription(msg_type, topic, counted, qos, raw=raw)
+
+
+def create_loop_timer(node, period_s, callback, order=0):
+    """Create a periodic callback: on the process's :class:`ControlLoop` under run_nodes.
+
+    Outside :func:`run_nodes` (a node built by a test) it is an rcl timer.
+    Both have ``cancel()``, ``timer_period_ns`` and ``current_deadline_ns(now)``.
+    """
+    if _LOOP is not None:
+        return _LOOP.create_timer(period_s, callback, order)
+    return _RclTimer(node, period_s, callback)
+
+
+#: SCHED_FIFO priority of a realtime control process (``CHISEL_RT_PRIORITY``
+#: overrides it; 0 keeps normal scheduling). Below the kernel's own threads
+#: (50 for interrupt threads on PREEMPT_RT), as ros2_control's controller
+#: manager does.
+DEFAULT_RT_PRIORITY = 40
+
+#: CPython's GIL switch interval in a realtime process [s] (run_nodes).
+REALTIME_SWITCH_INTERVAL_S = 1e-4
+
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+
+
+def realtime_scheduling(priority=None):
+    """Run the calling thread under SCHED_FIFO with memory locked, where permitted.
+
+    Parameters
+    ----------
+    priority : int, optional
+        SCHED_FIFO priority (1-99); ``None`` reads ``CHISEL_RT_PRIORITY``
+        (default :data:`DEFAULT_RT_PRIORITY`); 0 leaves scheduling alone.
+
+    Returns
+    -------
+    str
+        One line saying what was set, or why normal scheduling stays.
+    """
+    if priority is None:
+        try:
+            priority = int(os.environ.get('CHISEL_RT_PRIORITY', DEFAULT_RT_PRIORITY))
+        except ValueError:
+            return ('CHISEL_RT_PRIORITY must be an integer 0-99:'
+                    ' normal scheduling')
+    if priority <= 0:
+        return 'realtime scheduling off (priority 0): normal scheduling'
+    parts = []
+    try:
+        # pid 0 is the calling thread: the executor's. Threads started later
+        # (a recorder's writer) inherit it unless they lower themselves.
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
+        parts.append(f'SCHED_FIFO {min(priority, 99)}')
+    except (PermissionError, OSError, AttributeError) as exc:
+        parts.append(f'SCHED_FIFO not permitted ({exc.__class__.__name__}): normal scheduling')
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+            raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
+        parts.append('memory locked')
+    except (OSError, AttributeError) as exc:
+        parts.append(f'memory not locked ({exc})')
+    return ', '.join(parts)
+
+
 def main(node_factory, args=None, name='node'):
     """Run one node until SIGINT/SIGTERM: the ``demo_nodes_py`` pattern.
 
@@ -439,32 +742,76 @@ def main(node_factory, args=None, name='node'):
     int
         Exit code: 0 after a clean shutdown, 2 after a start-up error.
     """
+    return run_nodes([node_factory], args=args, name=name)
+
+
+def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin=None):
+    """Run several nodes in one process under one executor until SIGINT/SIGTERM.
+
+    A node process (:func:`main`) runs one; the container
+    (``chisel_bringup.container``) runs the whole graph, as a ROS 2 component
+    container does. The run ends on a signal, or when any node sets
+    ``done = True``.
+
+    Parameters
+    ----------
+    node_factories : sequence of callable
+        Each builds one node after ``rclpy.init``, in order.
+    args : list of str, optional
+        ``--ros-args ...``; ``None`` means ``sys.argv``.
+    name : str
+        Prefix of a start-up error that names no node.
+    realtime : bool
+        If any node runs in realtime mode (``node.mode == 'realtime'``), put
+        the executor's thread under SCHED_FIFO with memory locked
+        (:func:`realtime_scheduling`). Lock-step runs are batch jobs and keep
+        normal scheduling.
+    before_spin : callable, optional
+        ``before_spin(nodes)`` once every node is built.
+
+    Returns
+    -------
+    int
+        0 after a clean shutdown, 2 after a start-up error.
+    """
     # rclpy's own handlers only shut the context down, which an EventsExecutor
-    # never notices; Python handlers end the spin_once loop below instead.
+    # never notices; Python handlers end the spin loop below instead.
+    global _LOOP
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    _LOOP = loop = ControlLoop()
     stop = []
 
     def request_stop(signum, frame):
         stop.append(signum)
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes = []
     executor = None
     code = 0
     try:
-        node = node_factory()
+        for factory in node_factories:
+            nodes.append(factory())
+        if realtime and any(getattr(n, 'mode', None) == 'realtime' for n in nodes):
+            nodes[0].get_logger().info(realtime_scheduling())
+            # Another Python thread (the recorder's writer) holding the GIL
+            # hands it over within this interval (CPython's default is 5 ms).
+            sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
+        if before_spin is not None:
+            before_spin(nodes)
         executor = make_executor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         # Everything built so far lives as long as the process: keep it out of
-        # the cyclic collector, so a full collection never stalls a 1 kHz cycle.
+        # the cyclic collector, so a full collection never stalls a 1 kHz
+        # cycle; the young generation is collected rarely (the 1 kHz path
+        # allocates no reference cycles).
         gc.collect()
         gc.freeze()
-        # A future that never completes: spin_until_future_complete then runs
-        # the executor's own loop (in C++ for the EventsExecutor) for the
-        # timeout and returns to Python, where the signal handlers run.
-        never = Future()
-        while not stop and rclpy.ok() and not getattr(node, 'done', False):
-            executor.spin_until_future_complete(never, timeout_sec=0.1)
+        gc.set_threshold(50_000, 50, 100)
+        # spin_once returns to Python at least every 0.1 s, where the signal
+        # handlers run.
+        loop.spin(executor, lambda: not stop and rclpy.ok()
+                  and not any(getattr(n, 'done', False) for n in nodes))
     except StartupError as exc:
         print(str(exc), file=sys.stderr, flush=True)
         code = 2
@@ -474,17 +821,20 @@ def main(node_factory, args=None, name='node'):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            node.get_logger().info(f'cpu time {time.process_time():.3f} s')
-            try:
+        if nodes:
+            nodes[0].get_logger().info(f'cpu time {time.process_time():.3f} s')
+        try:
+            for node in nodes:
                 close = getattr(node, 'close', None)
                 if close is not None:
                     close()
-            finally:
-                if executor is not None:
-                    executor.shutdown(timeout_sec=1.0)
+        finally:
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
+            for node in nodes:
                 node.destroy_node()
         rclpy.try_shutdown()
+        _LOOP = None
         for s, handler in previous.items():
             signal.signal(s, handler)
     return code

@@ -88,6 +88,8 @@ class Drive:
                                (self.gain * (self.dt_s - cxv)).tolist(),
                                self.travel_min_m.tolist(), self.travel_max_m.tolist()))
         self._n = len(self._coef)
+        self._time_constant = self.time_constant_s.tolist()
+        self._gain = self.gain.tolist()
         self.reset()
 
     @property
@@ -97,6 +99,15 @@ class Drive:
 
     position = array_view('_x', 'numpy.ndarray: Position per axis [m] (a copy).')
     velocity = array_view('_v', 'numpy.ndarray: Velocity per axis [m/s] (a copy).')
+
+    @property
+    def state(self):
+        """``(position, velocity)`` per axis as lists of floats [m], [m/s].
+
+        Not copies, but never mutated: every step replaces both lists, so a
+        caller may keep them (the node encodes them without a numpy round trip).
+        """
+        return self._x, self._v
 
     def reset(self, position_m=None):
         """Put the drive at rest at ``position_m`` (default: the initial position)."""
@@ -114,6 +125,31 @@ class Drive:
         disturbance_m_s : float or array_like
             Disturbance ``d`` added at the drive input [m/s].
         """
+        return self._advance(self._coef, command_m_s, disturbance_m_s)
+
+    def advance(self, command_m_s, duration_s, disturbance_m_s=0.0):
+        """Advance ``duration_s`` (any length >= 0) with the command held.
+
+        The realtime drive applies a command the moment it arrives: it advances
+        from the last event to that instant with the previous command, then
+        holds the new one (docs/graph.md, "Realtime"). Same exact solution and
+        limits as :meth:`step`; ``advance(u, dt_s)`` equals ``step(u)``.
+        """
+        duration_s = float(duration_s)
+        if not duration_s >= 0.0:
+            raise ValueError(f'duration_s must be >= 0, got {duration_s}')
+        if duration_s == self.dt_s:
+            return self.step(command_m_s, disturbance_m_s)
+        coef = []
+        for (_, _, _, _, lo, hi), t_m, k_m in zip(self._coef, self._time_constant,
+                                                  self._gain):
+            one_minus_a = -math.expm1(-duration_s / t_m)
+            cxv = t_m * one_minus_a
+            coef.append((1.0 - one_minus_a, one_minus_a * k_m, cxv,
+                         k_m * (duration_s - cxv), lo, hi))
+        return self._advance(coef, command_m_s, disturbance_m_s)
+
+    def _advance(self, coefficients, command_m_s, disturbance_m_s):
         n = self.num_axes
         u_in = as_floats(command_m_s, n)
         d_in = as_floats(disturbance_m_s, n)
@@ -121,7 +157,7 @@ class Drive:
         applied, saturated, at_stop = [], [], []
         rejected = False
         x_new, v_new = [], []
-        for i, (a, bv, cxv, bx, lo, hi) in enumerate(self._coef):
+        for i, (a, bv, cxv, bx, lo, hi) in enumerate(coefficients):
             u = u_in[i]
             if not math.isfinite(u):
                 u, rejected = 0.0, True

@@ -1,10 +1,13 @@
 """The ``drive_sim`` node: the servo drives (paper Eq 8), the plant of the loop.
 
 realtime
-    A wall timer at the control rate. Each tick publishes the measured state
-    (stamped with the drive's own sample time), then applies the latest command
-    over the next period; a command older than ``command_timeout_s`` is
-    replaced by zero, so the drive decelerates on its own when commands stop.
+    A wall timer at the control rate publishes the measured state at the
+    absolute deadlines ``t_0 + k dt`` (ticks the timer woke too late for are
+    caught up and counted). A command is applied the moment it arrives: the
+    plant is advanced to that instant with the previous command, then holds
+    the new one (a servo drive's velocity loop is far faster than 1 kHz).
+    When no command arrived for ``command_timeout_s`` the drive applies zero
+    and decelerates on its own.
 lockstep
     The drive owns the clock. After the start barrier (every endpoint of the
     graph discovered, then a settle delay) it publishes ``/clock`` and the
@@ -16,17 +19,20 @@ lockstep
     reading their last samples.
 """
 
-import numpy as np
+import math
+
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.messages import joint_field, ns_from_stamp, stamp_from_ns
+from chisel_common.messages import stamp_from_ns
 from chisel_common.params import ParamSpec
+from chisel_common.sync import TickSchedule
+from chisel_common.wire import CdrError, COMMAND
 
-from .messages import joint_states_msg
+from .messages import joint_states_bytes
 from .parameters import DRIVE_PARAMETERS, make_drive
 
 __all__ = ['DriveSimNode', 'main']
@@ -55,24 +61,25 @@ class DriveSimNode(Node):
         self.params = ros.ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         p = self.params.values
         self.mode = p['timing_mode']
+        self._now_ns = ros.clock_ns(self)
         self.dt_ns = int(round(p['control_period_s'] * 1e9))
         self.max_steps = p['max_steps']
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, qos)
-        self.sub_cmd = self.create_subscription(JointState, topics.COMMAND, self._on_command,
-                                                sub_qos)
+        self.sub_cmd = ros.subscribe(self, JointState, topics.COMMAND, self._on_command,
+                                     sub_qos, raw=True)
         self.k = 0
         self.steps = 0
         self.rejected_commands = 0
+        self.bad_messages = 0
         self.timeouts = 0
-        self.missed_ticks = 0
-        self.arrival = ros.LatencyStats()
         self.applied = ros.LatencyStats()
-        self._command = np.zeros(self.drive.num_axes)
-        self._command_stamp = None
+        n = self.drive.num_axes
+        self._zero = [0.0] * n
+        self._command = self._zero
+        self._command_stamp = -1
         self._command_rx_ns = None
-        self._command_applied = True
         self._pending = {}
         self.finished = False
         if self.mode == 'lockstep':
@@ -85,9 +92,16 @@ class DriveSimNode(Node):
             self.started = False
             self._wait_timer = self.create_timer(0.02, self._try_start, clock=_steady())
         else:
-            self._t0_ns = None
-            self._timer = self.create_timer(p['control_period_s'], self._tick)
+            self.schedule = TickSchedule(self.dt_ns)
+            self._plant_ns = None
+            # Order 0: the plant is measured before the sensor samples (docs/design.md).
+            self._timer = ros.create_loop_timer(self, p['control_period_s'], self._tick, order=0)
         ros.Diagnostics(self, self._health)
+
+    @property
+    def missed_ticks(self):
+        """Realtime: ticks the timer woke a period or more too late for (caught up)."""
+        return self.schedule.late_ticks if self.mode == 'realtime' else 0
 
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
@@ -99,50 +113,56 @@ class DriveSimNode(Node):
         self.drive = drive
 
     # ---------------------------------------------------------------- commands
-    def _on_command(self, msg):
-        t_ns = ns_from_stamp(msg.header.stamp)
+    def _on_command(self, data):
         try:
-            u = joint_field(msg, 'velocity', topics.AXES)
-        except ValueError:
-            u = np.full(self.drive.num_axes, np.nan)
-        if not np.all(np.isfinite(u)):
+            t_ns, u = COMMAND.decode(data, 'velocity', topics.AXES)
+        except CdrError:
+            self.bad_messages += 1
+            return
+        if not all(map(math.isfinite, u)):
             # The core zeroes non-finite entries as well; count it here.
             self.rejected_commands += 1
         if self.mode == 'lockstep':
             self._pending[t_ns] = u
             self._advance_lockstep()
             return
-        now = self.get_clock().now().nanoseconds
-        self.arrival.add((now - t_ns) * 1e-9)
+        if self._plant_ns is None or t_ns < self._command_stamp:
+            return  # not started, or older than the command in force
+        now = self._now_ns()
+        # States due before now are published first (the timer may be late),
+        # then the plant runs to this instant on the old command.
+        self._run_due(now)
+        self._advance_to(now)
         self._command, self._command_stamp, self._command_rx_ns = u, t_ns, now
-        self._command_applied = False
+        self.applied.add((now - t_ns) * 1e-9)
 
     # ---------------------------------------------------------------- realtime
     def _tick(self):
-        now = self.get_clock().now().nanoseconds
-        if self._t0_ns is None:
-            self._t0_ns = now
-        # Catch up on ticks the timer missed, so the plant keeps real time.
-        due = (now - self._t0_ns) // self.dt_ns + 1
-        n = max(1, due - self.k)
-        self.missed_ticks += n - 1
-        for _ in range(n):
-            t_ns = self._t0_ns + self.k * self.dt_ns
-            self.pub_state.publish(
-                joint_states_msg(t_ns, self.drive.position, self.drive.velocity))
-            timeout_ns = self.params.values['command_timeout_s'] * 1e9
-            if self._command_rx_ns is None or now - self._command_rx_ns > timeout_ns:
-                u = np.zeros(self.drive.num_axes)
-                if self._command_rx_ns is not None:
-                    self.timeouts += 1
-            else:
-                u = self._command
-                if not self._command_applied:
-                    self.applied.add((now - self._command_stamp) * 1e-9)
-                    self._command_applied = True
-            self.drive.step(u)
-            self.k += 1
+        now = self._now_ns()
+        if not self.schedule.started:
+            # Tick 0 is the deadline of this timer call, so later calls of the
+            # timer land on the schedule's deadlines (not one period early).
+            self.schedule.start(self._timer.current_deadline_ns(now))
+            self._plant_ns = self.schedule.t0_ns
+        self._run_due(now)
+
+    def _run_due(self, now):
+        timeout_ns = self.params.values['command_timeout_s'] * 1e9
+        for k in self.schedule.due(now):
+            t_k = self.schedule.time_of(k)
+            self._advance_to(t_k)
+            self.pub_state.publish(joint_states_bytes(t_k, *self.drive.state))
+            self.k = k + 1
             self.steps += 1
+            if self._command_rx_ns is not None and self._command is not self._zero \
+                    and t_k - self._command_rx_ns > timeout_ns:
+                self._command = self._zero
+                self.timeouts += 1
+
+    def _advance_to(self, t_ns):
+        if t_ns > self._plant_ns:
+            self.drive.advance(self._command, (t_ns - self._plant_ns) * 1e-9)
+            self._plant_ns = t_ns
 
     # ---------------------------------------------------------------- lockstep
     def _try_start(self):
@@ -159,7 +179,7 @@ class DriveSimNode(Node):
         t_ns = self.k * self.dt_ns
         if self.k % self.params.values['clock_every_steps'] == 0:
             self.pub_clock.publish(Clock(clock=stamp_from_ns(t_ns)))
-        self.pub_state.publish(joint_states_msg(t_ns, self.drive.position, self.drive.velocity))
+        self.pub_state.publish(joint_states_bytes(t_ns, *self.drive.state))
 
     def _advance_lockstep(self):
         while not self.finished and self.started:
@@ -176,16 +196,23 @@ class DriveSimNode(Node):
                 return
             self._publish_step()
 
+    def close(self):
+        """Log the run's figures (steps, late ticks, command latency) once at shutdown."""
+        lat = self.applied.summary()
+        text = ', '.join(f'{k} {v * 1e3:.3f} ms' for k, v in lat.items()) or 'none'
+        self.get_logger().info(
+            f'{self.steps} steps, {self.missed_ticks} late ticks, {self.timeouts} command'
+            f' timeouts; sensor sample -> command applied: {text}')
+
     # ---------------------------------------------------------------- health
     def _health(self):
         values = {'mode': self.mode, 'steps': self.steps, 'rejected_commands':
-                  self.rejected_commands, 'command_timeouts': self.timeouts,
-                  'missed_ticks': self.missed_ticks}
-        for label, stats in (('arrival_latency', self.arrival),
-                             ('applied_latency', self.applied)):
-            for key, value in stats.summary().items():
-                values[f'{label}_{key}_s'] = value
-            values[f'{label}_count'] = stats.count
+                  self.rejected_commands, 'bad_messages': self.bad_messages,
+                  'command_timeouts': self.timeouts, 'missed_ticks': self.missed_ticks}
+        # Sensor sample -> command applied (= its arrival, realtime).
+        for key, value in self.applied.summary().items():
+            values[f'applied_latency_{key}_s'] = value
+        values['applied_latency_count'] = self.applied.count
         level = DiagnosticStatus.OK
         message = 'ok'
         if self.mode == 'lockstep' and not self.started:

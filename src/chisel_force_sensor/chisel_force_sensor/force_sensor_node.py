@@ -6,9 +6,9 @@ a bag, ``source: bag``); it depends on ``k`` alone.
 realtime
     A wall timer at the control rate. Sampling starts once the graph's
     endpoints are discovered (``start_barrier``) and ``start_delay_s`` has
-    passed; sample ``k`` is stamped ``t_start + k dt`` and ticks the timer
-    missed are caught up (and counted), so the operator's script keeps real
-    time.
+    passed; sample ``k`` is stamped with its absolute deadline
+    ``t_start + k dt``, and ticks the timer woke too late for are caught up
+    (and counted), so the operator's script keeps real time and never drifts.
 lockstep
     Sample ``k`` is published, stamped ``t_k = k dt``, as soon as the drive's
     ``/clock`` reaches step ``k - lookahead_samples``.
@@ -21,8 +21,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from chisel_common import ros, topics
-from chisel_common.messages import ns_from_stamp, wrench_msg
+from chisel_common.messages import ns_from_stamp
 from chisel_common.params import ParamSpec
+from chisel_common.sync import TickSchedule
+from chisel_common.wire import WrenchLayout
 
 from .parameters import FORCE_SENSOR_PARAMETERS
 from .recorded import read_bag_wrenches
@@ -59,9 +61,11 @@ class ForceSensorNode(Node):
         self.params = ros.ParameterHandler(self, NODE_PARAMETERS, lambda values, changed: None)
         p = self.params.values
         self.mode = p['timing_mode']
+        self._now_ns = ros.clock_ns(self)
         self.dt_s = p['control_period_s']
         self.dt_ns = int(round(self.dt_s * 1e9))
         self.frame_id = p['frame_id']
+        self._layout = WrenchLayout(self.frame_id)
         try:
             if p['source'] == 'scenario':
                 self.source = Scenario.from_yaml(p['scenario_file'])
@@ -75,18 +79,17 @@ class ForceSensorNode(Node):
         sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub = self.create_publisher(WrenchStamped, topics.WRENCH, qos)
         self.next_k = 0
-        self.missed_ticks = 0
         self.started = False
+        self.schedule = TickSchedule(self.dt_ns)
         if self.mode == 'lockstep':
-            self.create_subscription(Clock, topics.CLOCK, self._on_clock, sub_qos)
+            ros.subscribe(self, Clock, topics.CLOCK, self._on_clock, sub_qos)
         else:
             try:
                 ends = ros.parse_endpoints(p['start_barrier'])
             except ValueError as exc:
                 raise ros.StartupError(f'force_sensor: {exc}') from None
             self.barrier = ros.GraphBarrier(self, ends, p['start_delay_s'])
-            self._t0_ns = None
-            self.create_timer(self.dt_s, self._tick)
+            self._timer = ros.create_loop_timer(self, self.dt_s, self._tick, order=1)
         ros.Diagnostics(self, self._health)
 
     @property
@@ -94,8 +97,13 @@ class ForceSensorNode(Node):
         """Samples of the scenario (or bag)."""
         return self.source.num_samples(self.dt_s)
 
+    @property
+    def missed_ticks(self):
+        """Realtime: samples published a period or more after their deadline."""
+        return self.schedule.late_ticks
+
     def _publish(self, k, t_ns):
-        self.pub.publish(wrench_msg(t_ns, self.source.sample(k, self.dt_s), self.frame_id))
+        self.pub.publish(self._layout.encode(t_ns, self.source.sample(k, self.dt_s).tolist()))
 
     def _on_clock(self, msg):
         step = ns_from_stamp(msg.clock) // self.dt_ns
@@ -110,14 +118,14 @@ class ForceSensorNode(Node):
             if not self.barrier.ready():
                 return
             self.started = True
-            self._t0_ns = self.get_clock().now().nanoseconds
+            # Sample 0 at this timer call's deadline: later calls then land on
+            # the schedule's deadlines.
+            self.schedule.start(self._timer.current_deadline_ns(
+                self._now_ns()))
             self.get_logger().info('realtime: sampling started')
-        now = self.get_clock().now().nanoseconds
-        due = (now - self._t0_ns) // self.dt_ns + 1
-        self.missed_ticks += max(0, due - self.next_k - 1)
-        while self.next_k < due:
-            self._publish(self.next_k, self._t0_ns + self.next_k * self.dt_ns)
-            self.next_k += 1
+        for k in self.schedule.due(self._now_ns()):
+            self._publish(k, self.schedule.time_of(k))
+        self.next_k = self.schedule.next_k
 
     def _health(self):
         values = {'mode': self.mode, 'samples': self.next_k,

@@ -4,8 +4,9 @@ import numpy as np
 
 from chisel_common.messages import joint_state_msg
 from chisel_common.topics import AXES, FEEDFORWARD_JOINTS, TISSUE_JOINTS
+from chisel_common.wire import REFERENCE, FEEDFORWARD, TISSUE
 
-__all__ = ['reference_msg', 'feedforward_msg', 'tissue_msg']
+__all__ = ['reference_msg', 'feedforward_msg', 'tissue_msg', 'output_bytes']
 
 
 def reference_msg(t_ns, out):
@@ -30,3 +31,22 @@ def tissue_msg(t_ns, out):
         (out.supported_position_m, float(out.contact), float(out.split)),
         (),
         (out.blow_peak_n, 0.0, 0.0))
+
+
+def output_bytes(t_ns, out):
+    """CDR bytes of the reference, feed-forward and tissue messages of one cycle.
+
+    The same messages as :func:`reference_msg`, :func:`feedforward_msg` and
+    :func:`tissue_msg`, byte for byte (the hot path publishes bytes).
+    """
+    f_v = out.filtered_force_n.tolist()
+    return (
+        REFERENCE.encode(t_ns, out.reference_position_m.tolist(),
+                         out.reference_velocity_m_s.tolist(), out.force_n.tolist()),
+        FEEDFORWARD.encode(
+            t_ns, out.feedforward_position_m.tolist() + out.proper_feedforward_position_m.tolist(),
+            out.feedforward_velocity_m_s.tolist() + out.proper_feedforward_velocity_m_s.tolist(),
+            f_v + f_v),
+        TISSUE.encode(t_ns, (out.supported_position_m, float(out.contact), float(out.split)),
+                      (out.blow_peak_n, 0.0, 0.0)),
+    )

@@ -13,16 +13,18 @@ and the models start at rest at the drive's first measured position, as the
 in-process simulator resets them.
 """
 
-import numpy as np
+import math
+
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.messages import joint_field, ns_from_stamp, wrench_values
+from chisel_common.sync import StampJoin
+from chisel_common.wire import CdrError, JOINT_STATES, WrenchLayout
 
-from .messages import feedforward_msg, reference_msg, tissue_msg
+from .messages import output_bytes
 from .parameters import VIRTUAL_MODEL_PARAMETERS, make_chiseling_model
 
 __all__ = ['VirtualModelNode', 'main']
@@ -37,6 +39,7 @@ class VirtualModelNode(Node):
         self.model = None
         self.params = ros.ParameterHandler(self, VIRTUAL_MODEL_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
+        self._now_ns = ros.clock_ns(self)
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub_reference = self.create_publisher(JointState, topics.REFERENCE, qos)
@@ -46,14 +49,15 @@ class VirtualModelNode(Node):
         # realtime the wrench keeps a 20-sample history, the drive state only
         # the newest.
         wrench_qos = qos if self.mode == 'lockstep' else ros.realtime_qos(20)
-        self.create_subscription(WrenchStamped, topics.WRENCH, self._on_wrench, wrench_qos)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, sub_qos)
+        ros.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench, wrench_qos, raw=True)
+        ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos, raw=True)
         self.cycles = 0
         self.stale_cycles = 0
         self.bad_messages = 0
         self.started = False
-        self._wrench = {}
-        self._state = {}
+        self._wrench_layout = WrenchLayout(topics.SENSOR_FRAME)
+        # Lock-step: wrench k meets drive state k (docs/graph.md).
+        self._join = StampJoin(('state', 'wrench'))
         self._latest_state = None
         self._latest_state_rx_ns = None
         ros.Diagnostics(self, self._health)
@@ -67,45 +71,39 @@ class VirtualModelNode(Node):
         self.model = model
 
     # ---------------------------------------------------------------- inputs
-    def _on_wrench(self, msg):
-        t_ns = ns_from_stamp(msg.header.stamp)
-        force = wrench_values(msg)[:3]
+    def _on_wrench(self, data):
+        try:
+            t_ns, wrench = self._wrench_layout.decode(data)
+        except CdrError:
+            self.bad_messages += 1
+            return
+        force = wrench[:3]
         if self.mode == 'lockstep':
-            self._wrench[t_ns] = force
-            self._compute_ready()
+            for t, (x_d, f) in self._join.put('wrench', t_ns, force):
+                self._compute(t, f, x_d)
             return
         if self._latest_state is None:
             return  # nothing to start the models from yet
-        age_ns = self.get_clock().now().nanoseconds - self._latest_state_rx_ns
+        age_ns = self._now_ns() - self._latest_state_rx_ns
         if age_ns > self.params.values['stale_timeout_s'] * 1e9:
             self.stale_cycles += 1
         self._compute(t_ns, force, self._latest_state)
 
-    def _on_state(self, msg):
+    def _on_state(self, data):
         try:
-            x_d = joint_field(msg, 'position', topics.AXES)
-        except ValueError:
+            t_ns, x_d = JOINT_STATES.decode(data, 'position', topics.AXES)
+        except CdrError:
             self.bad_messages += 1
             return
-        if not np.all(np.isfinite(x_d)):
+        if not all(map(math.isfinite, x_d)):
             self.bad_messages += 1
             return
         if self.mode == 'lockstep':
-            self._state[ns_from_stamp(msg.header.stamp)] = x_d
-            self._compute_ready()
+            for t, (x, f) in self._join.put('state', t_ns, x_d):
+                self._compute(t, f, x)
         else:
             self._latest_state = x_d
-            self._latest_state_rx_ns = self.get_clock().now().nanoseconds
-
-    def _compute_ready(self):
-        # Steps complete in stamp order; a joint state k is only ever published
-        # after command k-1, so stamps common to both buffers come in order.
-        while self._state:
-            t_ns = min(self._state)
-            force = self._wrench.pop(t_ns, None)
-            if force is None:
-                return
-            self._compute(t_ns, force, self._state.pop(t_ns))
+            self._latest_state_rx_ns = self._now_ns()
 
     def _compute(self, t_ns, force, x_d):
         model = self.model
@@ -113,11 +111,12 @@ class VirtualModelNode(Node):
             model.reset(x_d)
             self.started = True
         # ChiselingModel.step calls accept(): non-finite or out-of-range samples
-        # are replaced by the last good one and counted (SPEC section 6).
+        # are replaced by the last good one and counted (docs/design.md, Safety).
         out = model.step(force, x_d)
-        self.pub_reference.publish(reference_msg(t_ns, out))
-        self.pub_feedforward.publish(feedforward_msg(t_ns, out))
-        self.pub_tissue.publish(tissue_msg(t_ns, out))
+        reference, feedforward, tissue = output_bytes(t_ns, out)
+        self.pub_reference.publish(reference)
+        self.pub_feedforward.publish(feedforward)
+        self.pub_tissue.publish(tissue)
         self.cycles += 1
         if out.rejected:
             self.get_logger().warning('rejected a non-finite or out-of-range wrench sample',

@@ -1,0 +1,80 @@
+"""The ``container`` executable: the graph's nodes in one process under one executor.
+
+``ros2 run chisel_bringup container --ros-args --params-file config/chisel.yaml``
+runs the four nodes of the graph (and, with ``--nodes ...,recorder``, the
+recorder) as a ROS 2 component container does: the same node classes, names,
+parameters and topics as the separate executables, one process, one
+``EventsExecutor``. In realtime mode the executor's thread runs under
+SCHED_FIFO with memory locked where the OS permits (one log line says what was
+set; ``CHISEL_RT_PRIORITY=0`` turns it off).
+
+Why (docs/graph.md, "Deployment shapes"): on two cores each 1 kHz link between
+processes costs about a third of a core before any computation; in one process
+the links are Fast DDS intra-process deliveries.
+"""
+
+import argparse
+import sys
+
+__all__ = ['NODE_NAMES', 'node_classes', 'main']
+
+#: Nodes the container can hold, in construction order (the recorder first,
+#: so it is matched before data flows; the drive last, it starts the clock).
+NODE_NAMES = ('recorder', 'virtual_model', 'admittance', 'force_sensor', 'drive_sim')
+
+#: What the container runs by default: the four nodes of the graph.
+DEFAULT_NODES = ('virtual_model', 'admittance', 'force_sensor', 'drive_sim')
+
+
+def node_classes():
+    """Return ``{node name: node class}`` (imports rclpy and the node packages)."""
+    from chisel_admittance.admittance_node import AdmittanceNode
+    from chisel_drive_sim.drive_sim_node import DriveSimNode
+    from chisel_force_sensor.force_sensor_node import ForceSensorNode
+    from chisel_virtual_model.virtual_model_node import VirtualModelNode
+
+    from .recorder_node import RecorderNode
+    return {'recorder': RecorderNode, 'virtual_model': VirtualModelNode,
+            'admittance': AdmittanceNode, 'force_sensor': ForceSensorNode,
+            'drive_sim': DriveSimNode}
+
+
+def _parse(argv):
+    parser = argparse.ArgumentParser(
+        prog='container', description='Run the chisel graph nodes in one process.')
+    parser.add_argument('--nodes', default=','.join(DEFAULT_NODES),
+                        help='comma-separated nodes to compose, from: ' + ', '.join(NODE_NAMES)
+                        + ' (default %(default)s)')
+    parser.add_argument('--floor', type=float, default=None, metavar='S',
+                        help="run the benchmark's floor instead (the bare chain, no"
+                        ' computation, chisel_bringup.floor) for S seconds')
+    own, ros_args = argv, []
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        own, ros_args = argv[:i], argv[i:]
+    args = parser.parse_args(own)
+    names = [n.strip() for n in args.nodes.split(',') if n.strip()]
+    unknown = [n for n in names if n not in NODE_NAMES]
+    if unknown or not names or len(set(names)) != len(names):
+        parser.exit(2, f'container: --nodes: expected distinct names from'
+                    f' {", ".join(NODE_NAMES)}, got {args.nodes!r}\n')
+    return [n for n in NODE_NAMES if n in names], args.floor, ros_args
+
+
+def main(argv=None):
+    """Run the composed nodes until SIGINT/SIGTERM (or the recorder is done)."""
+    from chisel_common import ros
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    names, floor_s, ros_args = _parse(argv)
+    if floor_s is not None:
+        from .floor import floor_factories
+        factories = floor_factories(floor_s)
+    else:
+        classes = node_classes()
+        factories = [classes[n] for n in names]
+    return ros.run_nodes(factories, args=['container'] + ros_args, name='container')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,177 @@
+"""The floor of the realtime benchmark: the graph's bare chain, no computation.
+
+``container --floor`` runs four nodes with the names, topics, message types,
+QoS, serialized (raw) messages, executor and control loop of the real graph's
+realtime mode, but no model, no controller, no plant and no recording: the
+sensor publishes a constant wrench stamped ``t_k`` on the loop's deadline, the
+"model" answers each wrench with its three outputs, the "controller" answers
+each feed-forward with a command of the same stamp, and the "drive" publishes
+its state on the loop's deadline and measures sensor sample -> command arrival,
+as the real drive does. What the real graph costs beyond this is what its own
+code costs (``chisel bench`` prints both, and the ratio).
+
+At shutdown each node logs one ``floor <node>: {json}`` line with its counts,
+late ticks and (drive) latency percentiles; ``chisel bench`` reads them.
+"""
+
+import json
+
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from chisel_common import ros, topics
+from chisel_common.sync import TickSchedule
+from chisel_common.wire import (COMMAND, FEEDFORWARD, JOINT_STATES, REFERENCE, TISSUE,
+                                WrenchLayout, stamp_ns)
+
+__all__ = ['floor_factories', 'parse_floor_reports']
+
+_PERIOD_S = 0.001
+_ZERO3 = [0.0] * 3
+_ZERO6 = [0.0] * 6
+
+
+class _FloorNode(Node):
+    def __init__(self, name):
+        super().__init__(name, namespace=ros.NAMESPACE)
+        self._now_ns = ros.clock_ns(self)
+        self.mode = 'realtime'
+        self.stats = {}
+
+    def close(self):
+        """Log this node's figures as one JSON line."""
+        self.get_logger().info(f'floor {self.get_name()}: {json.dumps(self.report())}')
+
+    def report(self):
+        """Return the node's figures."""
+        return dict(self.stats)
+
+
+class FloorSensor(_FloorNode):
+    """Publishes a constant wrench stamped with each loop deadline.
+
+    Like the real sensor it starts once the graph is discovered (plus 0.5 s),
+    and it ends the run (``done``) after ``num_samples`` and a 0.1 s linger.
+    """
+
+    def __init__(self, num_samples):
+        super().__init__('force_sensor')
+        self._pub = self.create_publisher(WrenchStamped, topics.WRENCH,
+                                          ros.qos_profile('realtime'))
+        self._layout = WrenchLayout(topics.SENSOR_FRAME)
+        self._schedule = TickSchedule(int(_PERIOD_S * 1e9))
+        self._barrier = ros.GraphBarrier(
+            self, ros.graph_endpoints(recorder=False, lockstep=False), 0.5)
+        self._num_samples = int(num_samples)
+        self.done = False
+        self._timer = ros.create_loop_timer(self, _PERIOD_S, self._tick, order=1)
+
+    def _tick(self):
+        now = self._now_ns()
+        if not self._schedule.started:
+            if not self._barrier.ready():
+                return
+            self._schedule.start(self._timer.current_deadline_ns(now))
+        for k in self._schedule.due(now):
+            if k < self._num_samples:
+                self._pub.publish(self._layout.encode(self._schedule.time_of(k), _ZERO6))
+        self.done = self._schedule.next_k >= self._num_samples + 100
+
+    def report(self):
+        """Return samples and late ticks."""
+        return {'samples': min(self._schedule.next_k, self._num_samples),
+                'late_ticks': self._schedule.late_ticks}
+
+
+class FloorModel(_FloorNode):
+    """Answers each wrench with reference, feed-forward and tissue of its stamp."""
+
+    def __init__(self):
+        super().__init__('virtual_model')
+        qos = ros.qos_profile('realtime')
+        self._pubs = [self.create_publisher(JointState, t, qos)
+                      for t in (topics.REFERENCE, topics.FEEDFORWARD, topics.TISSUE)]
+        ros.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench,
+                      ros.realtime_qos(20), raw=True)
+        ros.subscribe(self, JointState, topics.JOINT_STATES, lambda data: None,
+                      ros.qos_profile('realtime', subscription=True), raw=True)
+        self.stats['cycles'] = 0
+
+    def _on_wrench(self, data):
+        t_ns = stamp_ns(data)
+        reference, feedforward, tissue = self._pubs
+        reference.publish(REFERENCE.encode(t_ns, _ZERO3, _ZERO3, _ZERO3))
+        feedforward.publish(FEEDFORWARD.encode(t_ns, _ZERO6, _ZERO6, _ZERO6))
+        tissue.publish(TISSUE.encode(t_ns, _ZERO3, _ZERO3))
+        self.stats['cycles'] += 1
+
+
+class FloorController(_FloorNode):
+    """Answers each feed-forward with a zero command of its stamp."""
+
+    def __init__(self):
+        super().__init__('admittance')
+        sub_qos = ros.qos_profile('realtime', subscription=True)
+        self._pub = self.create_publisher(JointState, topics.COMMAND,
+                                          ros.qos_profile('realtime'))
+        ros.subscribe(self, JointState, topics.REFERENCE, lambda data: None, sub_qos, raw=True)
+        ros.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
+                      raw=True)
+        ros.subscribe(self, JointState, topics.JOINT_STATES, lambda data: None, sub_qos,
+                      raw=True)
+        self.stats['commands'] = 0
+
+    def _on_feedforward(self, data):
+        self._pub.publish(COMMAND.encode(stamp_ns(data), _ZERO3))
+        self.stats['commands'] += 1
+
+
+class FloorDrive(_FloorNode):
+    """Publishes a constant state on each deadline; measures command arrival."""
+
+    def __init__(self):
+        super().__init__('drive_sim')
+        self._pub = self.create_publisher(JointState, topics.JOINT_STATES,
+                                          ros.qos_profile('realtime'))
+        ros.subscribe(self, JointState, topics.COMMAND, self._on_command,
+                      ros.qos_profile('realtime', subscription=True), raw=True)
+        self._schedule = TickSchedule(int(_PERIOD_S * 1e9))
+        self._timer = ros.create_loop_timer(self, _PERIOD_S, self._tick, order=0)
+        self.applied = ros.LatencyStats()
+
+    def _tick(self):
+        now = self._now_ns()
+        if not self._schedule.started:
+            self._schedule.start(self._timer.current_deadline_ns(now))
+        for k in self._schedule.due(now):
+            self._pub.publish(JOINT_STATES.encode(self._schedule.time_of(k), _ZERO3, _ZERO3))
+
+    def _on_command(self, data):
+        self.applied.add((self._now_ns() - stamp_ns(data)) * 1e-9)
+
+    def report(self):
+        """Return steps, late ticks and the sample -> command latency [s]."""
+        return {'steps': self._schedule.next_k, 'late_ticks': self._schedule.late_ticks,
+                'commands': self.applied.count, 'latency_s': self.applied.summary()}
+
+
+def floor_factories(duration_s):
+    """Return the floor nodes' factories, in the container's construction order."""
+    return [FloorModel, FloorController,
+            lambda: FloorSensor(int(round(duration_s / _PERIOD_S))), FloorDrive]
+
+
+def parse_floor_reports(log_text):
+    """Return ``{node: report}`` from the ``floor <node>: {json}`` lines of a log."""
+    out = {}
+    for line in log_text.splitlines():
+        marker = line.find('floor ')
+        if marker < 0 or ': {' not in line[marker:]:
+            continue
+        name, _, payload = line[marker + len('floor '):].partition(': ')
+        try:
+            out[name] = json.loads(payload)
+        except ValueError:
+            continue
+    return out

@@ -1,0 +1,150 @@
+"""ROS-free timing helpers of the nodes: the stamp join and the tick schedule.
+
+:class:`StampJoin`
+    Joins inputs that carry the same header stamp (``t_k`` of sensor sample
+    ``k``): the model joins wrench ``k`` with drive state ``k`` in lock-step,
+    the controller joins reference ``k`` and feed-forward ``k`` (and, in
+    lock-step, drive state ``k``).
+:class:`TickSchedule`
+    Absolute deadlines ``t_0 + k dt`` of a periodic source (the sensor, the
+    drive): every tick whose deadline has passed is run, late ones are
+    counted, nothing drifts (docs/graph.md, "Timers that keep time").
+"""
+
+__all__ = ['StampJoin', 'TickSchedule']
+
+
+class StampJoin:
+    """Buffers values per input and releases the stamps every input has.
+
+    Parameters
+    ----------
+    inputs : sequence of str
+        Input names; the first one orders the release (see :meth:`put`).
+    newest_only : bool
+        ``False`` (lock-step): release every complete stamp, in stamp order;
+        nothing is dropped. ``True`` (realtime): release only the newest
+        complete stamp and drop every older value (its partner was lost, or
+        the node fell behind and must act on the newest sample).
+    max_pending : int
+        Realtime only: when this many values wait without a complete stamp,
+        they are all dropped (an input stopped; its partners would pile up).
+
+    Attributes
+    ----------
+    dropped : int
+        Values dropped without being released (realtime).
+    """
+
+    def __init__(self, inputs, newest_only=False, max_pending=20):
+        self.inputs = tuple(inputs)
+        if len(set(self.inputs)) != len(self.inputs) or not self.inputs:
+            raise ValueError(f'inputs must be distinct names, got {inputs!r}')
+        self.newest_only = bool(newest_only)
+        self.max_pending = int(max_pending)
+        self._buffers = {name: {} for name in self.inputs}
+        self.dropped = 0
+
+    def pending(self):
+        """Return the number of values waiting for their partners."""
+        return sum(len(b) for b in self._buffers.values())
+
+    def put(self, name, t_ns, value):
+        """Add ``value`` of input ``name`` at stamp ``t_ns``; return what is complete.
+
+        Returns
+        -------
+        list of (int, tuple)
+            ``(t_ns, values in input order)`` per released stamp. Lock-step:
+            every stamp complete in all inputs, in order, as long as the
+            oldest stamp of the first input is complete (a joint state ``k``
+            only follows command ``k - 1``, so stamps complete in order).
+            Realtime: at most one, the newest complete stamp.
+        """
+        self._buffers[name][t_ns] = value
+        if self.newest_only:
+            return self._newest()
+        out = []
+        first = self._buffers[self.inputs[0]]
+        while first:
+            t = min(first)
+            if any(t not in self._buffers[n] for n in self.inputs[1:]):
+                break
+            out.append((t, tuple(self._buffers[n].pop(t) for n in self.inputs)))
+        return out
+
+    def _newest(self):
+        bufs = [self._buffers[n] for n in self.inputs]
+        common = set(bufs[0]).intersection(*bufs[1:])
+        if not common:
+            if self.pending() > self.max_pending:
+                self.dropped += self.pending()
+                for b in bufs:
+                    b.clear()
+            return []
+        t = max(common)
+        values = tuple(b.pop(t) for b in bufs)
+        for b in bufs:
+            for old in [s for s in b if s < t]:
+                del b[old]
+                self.dropped += 1
+        return [(t, values)]
+
+
+class TickSchedule:
+    """Tick ``k`` is due at ``t_0 + k * period_ns``; late ticks are caught up and counted.
+
+    Parameters
+    ----------
+    period_ns : int
+        Period [ns], > 0.
+
+    Attributes
+    ----------
+    next_k : int
+        The next tick to run.
+    late_ticks : int
+        Ticks that ran one period or more after their deadline (the timer
+        woke too late for them: they were caught up by a later wake-up).
+    wakeups : int
+        Calls of :meth:`due` that found at least one tick due.
+    """
+
+    def __init__(self, period_ns):
+        self.period_ns = int(period_ns)
+        if self.period_ns <= 0:
+            raise ValueError(f'period_ns must be > 0, got {period_ns}')
+        self.t0_ns = None
+        self.next_k = 0
+        self.late_ticks = 0
+        self.wakeups = 0
+
+    @property
+    def started(self):
+        """Whether :meth:`start` was called."""
+        return self.t0_ns is not None
+
+    def start(self, t0_ns):
+        """Put tick 0 at ``t0_ns``."""
+        self.t0_ns = int(t0_ns)
+
+    def time_of(self, k):
+        """Deadline of tick ``k`` [ns]."""
+        return self.t0_ns + k * self.period_ns
+
+    def due(self, now_ns):
+        """Return the ticks due at ``now_ns`` (a ``range``; empty if none)."""
+        if self.t0_ns is None:
+            raise RuntimeError('TickSchedule.due before start()')
+        last = (now_ns - self.t0_ns) // self.period_ns
+        ticks = range(self.next_k, last + 1)
+        if ticks:
+            self.wakeups += 1
+            # Every due tick but the newest ran a period or more late.
+            self.late_ticks += len(ticks) - 1
+            self.next_k = last + 1
+        return ticks
+
+    def next_deadline(self):
+        """Deadline of the next tick [ns]."""
+        return self.time_of(self.next_k)

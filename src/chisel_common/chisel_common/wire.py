@@ -1,0 +1,325 @@
+"""Fixed-layout CDR codecs for the graph's hot-path messages (ROS-free).
+
+The 1 kHz path publishes and takes *serialized* messages (``publish(bytes)``,
+``create_subscription(..., raw=True)``): in rclpy 7.1.6 a typed publish costs
+~31 us and a typed take ~13 us, a raw publish ~19 us and a raw take ~3 us,
+and building the bytes with :mod:`struct` ~0.2 us (docs/graph.md, "The hot
+path"). The messages stay the standard ``sensor_msgs/msg/JointState`` and
+``geometry_msgs/msg/WrenchStamped`` on the wire; only the encoding work moves
+from the generated C code to one precompiled :class:`struct.Struct` per
+layout.
+
+A *layout* is what a topic of this graph always carries: fixed joint names,
+frame id, and which of ``position``/``velocity``/``effort`` are filled. The
+encoder of a layout writes canonical little-endian CDR (zero padding, exact
+length, the bytes :func:`chisel_common.cdr.canonicalize` gives for the same
+message). The decoder takes the fast path when the bytes have the layout's
+shape and otherwise parses any ``JointState``/``WrenchStamped`` in full, so a
+message from another publisher (other joint order, other frame id) is read
+correctly, just slower.
+"""
+
+import struct
+
+from . import topics
+
+__all__ = [
+    'CdrError', 'JointStateLayout', 'WrenchLayout', 'decode_joint_state', 'decode_wrench',
+    'stamp_ns', 'JOINT_STATES', 'COMMAND', 'REFERENCE', 'FEEDFORWARD', 'TISSUE',
+]
+
+_NS = 1_000_000_000
+_HEADER = b'\x00\x01\x00\x00'  # CDR little endian, no options
+_STAMP = struct.Struct('<iI')
+_U32 = struct.Struct('<I')
+
+
+class CdrError(ValueError):
+    """The bytes are not a message of the expected type (one-line reason)."""
+
+
+def stamp_ns(data):
+    """Integer nanoseconds of the header stamp that leads every stamped message."""
+    if len(data) < 12:
+        raise CdrError(f'CDR buffer of {len(data)} bytes holds no header stamp')
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec * _NS + nanosec
+
+
+# ------------------------------------------------------------------ writer
+class _Writer:
+    """Builds a struct format: constant runs bound in, value slots in between.
+
+    Offsets count from the payload start (after the 4-byte CDR header), as CDR
+    aligns relative to it.
+    """
+
+    def __init__(self):
+        self.parts = [('4s', _HEADER, 1)]  # (format, constant or None, unpacked items)
+        self.pos = 0
+        self._pending = bytearray()
+
+    def _flush(self):
+        if self._pending:
+            self.parts.append((f'{len(self._pending)}s', bytes(self._pending), 1))
+            self._pending = bytearray()
+
+    def const(self, data):
+        self._pending += data
+        self.pos += len(data)
+
+    def align(self, n):
+        self.const(b'\x00' * ((-self.pos) % n))
+
+    def u32(self, value):
+        self.align(4)
+        self.const(_U32.pack(value))
+
+    def string(self, text):
+        raw = text.encode() + b'\x00'
+        self.u32(len(raw))
+        self.const(raw)
+
+    def stamp(self):
+        self.align(4)
+        self._flush()
+        self.parts.append(('iI', None, 2))
+        self.pos += 8
+
+    def doubles(self, count):
+        if not count:
+            return
+        self.align(8)
+        self._flush()
+        self.parts.append((f'{count}d', None, count))
+        self.pos += 8 * count
+
+
+class _Layout:
+    """A compiled layout: one :class:`struct.Struct` for encode and fast decode."""
+
+    def __init__(self, writer):
+        writer._flush()
+        self._struct = struct.Struct('<' + ''.join(f for f, _, _ in writer.parts))
+        self.size = self._struct.size
+        self._consts = [c for _, c, _ in writer.parts]
+        # Where each constant and each value slot sits in the unpacked tuple.
+        self._unpacked_const, self._var_slices = [], []
+        i = 0
+        for _, const, n in writer.parts:
+            if const is not None:
+                self._unpacked_const.append((i, const))
+            else:
+                self._var_slices.append((i, i + n))
+            i += n
+
+    def _pack(self, values):
+        args = []
+        it = iter(values)
+        for const in self._consts:
+            if const is not None:
+                args.append(const)
+            else:
+                args.extend(next(it))
+        return self._struct.pack(*args)
+
+    def _unpack(self, data):
+        """Return the value slots of ``data``, or None if it has another shape."""
+        if len(data) != self.size:
+            return None
+        items = self._struct.unpack(data)
+        for i, const in self._unpacked_const:
+            if items[i] != const:
+                return None
+        return [items[a:b] for a, b in self._var_slices]
+
+
+class JointStateLayout(_Layout):
+    """A ``sensor_msgs/msg/JointState`` with fixed names and filled fields.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names, in order.
+    position, velocity, effort : bool
+        Which fields hold one value per joint (the others stay empty).
+    frame_id : str
+        ``header.frame_id`` (empty in this graph).
+    """
+
+    def __init__(self, names, position=True, velocity=True, effort=True, frame_id=''):
+        self.names = tuple(names)
+        self.fields = tuple(f for f, on in (('position', position), ('velocity', velocity),
+                                            ('effort', effort)) if on)
+        n = len(self.names)
+        w = _Writer()
+        w.stamp()
+        w.string(frame_id)
+        w.u32(n)
+        for name in self.names:
+            w.string(name)
+        for field in ('position', 'velocity', 'effort'):
+            count = n if field in self.fields else 0
+            w.u32(count)
+            w.doubles(count)
+        super().__init__(w)
+
+    def encode(self, t_ns, *fields):
+        """Return the CDR bytes at stamp ``t_ns`` with one sequence per filled field.
+
+        ``fields`` are given in the order position, velocity, effort (only the
+        filled ones), each with one float per joint.
+        """
+        t_ns = int(t_ns)
+        return self._pack([(t_ns // _NS, t_ns % _NS)] + list(fields))
+
+    def decode(self, data, field, names=None):
+        """Return ``(t_ns, values)`` of ``field`` for ``names`` (default: the layout's).
+
+        Bytes of the layout's shape are unpacked in one call; any other
+        ``JointState`` is parsed in full and the joints are looked up by name.
+
+        Raises
+        ------
+        CdrError
+            If the bytes are no ``JointState`` or lack ``field`` for a name.
+        """
+        names = self.names if names is None else tuple(names)
+        parts = self._unpack(data)
+        if parts is not None and names == self.names and field in self.fields:
+            sec, nanosec = parts[0]
+            return sec * _NS + nanosec, list(parts[1 + self.fields.index(field)])
+        msg = decode_joint_state(data)
+        return msg['t_ns'], _lookup(msg, field, names)
+
+
+def _lookup(msg, field, names):
+    values = msg[field]
+    index = {n: i for i, n in enumerate(msg['name'])}
+    try:
+        return [values[index[n]] for n in names]
+    except (KeyError, IndexError):
+        raise CdrError(f'JointState lacks {field} for joints {list(names)}'
+                       f' (has {list(msg["name"])})') from None
+
+
+class WrenchLayout(_Layout):
+    """A ``geometry_msgs/msg/WrenchStamped`` with a fixed ``frame_id``."""
+
+    def __init__(self, frame_id):
+        self.frame_id = frame_id
+        w = _Writer()
+        w.stamp()
+        w.string(frame_id)
+        w.doubles(6)
+        super().__init__(w)
+
+    def encode(self, t_ns, values):
+        """Return the CDR bytes of ``(fx, fy, fz, tx, ty, tz)`` at stamp ``t_ns``."""
+        t_ns = int(t_ns)
+        return self._pack([(t_ns // _NS, t_ns % _NS), values])
+
+    def decode(self, data):
+        """Return ``(t_ns, [fx, fy, fz, tx, ty, tz])`` (any frame id accepted).
+
+        Raises
+        ------
+        CdrError
+            If the bytes are no ``WrenchStamped``.
+        """
+        parts = self._unpack(data)
+        if parts is not None:
+            sec, nanosec = parts[0]
+            return sec * _NS + nanosec, list(parts[1])
+        msg = decode_wrench(data)
+        return msg['t_ns'], msg['wrench']
+
+
+# ------------------------------------------------------------------ full parse
+class _Reader:
+    def __init__(self, data):
+        if len(data) < 4 or bytes(data[:2]) != b'\x00\x01':
+            raise CdrError('not a little-endian CDR buffer')
+        self.data = data
+        self.pos = 4
+
+    def align(self, n):
+        self.pos += (-(self.pos - 4)) % n
+
+    def unpack(self, st):
+        if self.pos + st.size > len(self.data):
+            raise CdrError('CDR buffer ends inside the message')
+        out = st.unpack_from(self.data, self.pos)
+        self.pos += st.size
+        return out
+
+    def u32(self):
+        self.align(4)
+        return self.unpack(_U32)[0]
+
+    def count(self, item_size):
+        n = self.u32()
+        # A corrupt length must not allocate or loop beyond the buffer.
+        if n * item_size > len(self.data) - self.pos:
+            raise CdrError(f'CDR sequence length {n} exceeds the buffer')
+        return n
+
+    def string(self):
+        n = self.count(1)
+        raw = bytes(self.data[self.pos:self.pos + n])
+        self.pos += n
+        return raw.rstrip(b'\x00').decode('utf-8', errors='replace')
+
+    def header(self):
+        self.align(4)
+        sec, nanosec = self.unpack(_STAMP)
+        return sec * _NS + nanosec, self.string()
+
+    def doubles(self, n):
+        if not n:
+            return []
+        self.align(8)
+        return list(self.unpack(struct.Struct(f'<{n}d')))
+
+
+def decode_joint_state(data):
+    """Parse any ``JointState``; return a dict of its fields (``t_ns``, ``name``...).
+
+    Raises
+    ------
+    CdrError
+        If the bytes are not a ``JointState``.
+    """
+    r = _Reader(data)
+    t_ns, frame_id = r.header()
+    names = [r.string() for _ in range(r.count(4))]
+    out = {'t_ns': t_ns, 'frame_id': frame_id, 'name': names}
+    for field in ('position', 'velocity', 'effort'):
+        out[field] = r.doubles(r.count(8))
+    return out
+
+
+def decode_wrench(data):
+    """Parse any ``WrenchStamped``; return ``{'t_ns', 'frame_id', 'wrench'}``.
+
+    Raises
+    ------
+    CdrError
+        If the bytes are not a ``WrenchStamped``.
+    """
+    r = _Reader(data)
+    t_ns, frame_id = r.header()
+    return {'t_ns': t_ns, 'frame_id': frame_id, 'wrench': r.doubles(6)}
+
+
+# ------------------------------------------------------------------ the graph's layouts
+#: Drive state: position and velocity per axis.
+JOINT_STATES = JointStateLayout(topics.AXES, position=True, velocity=True, effort=False)
+#: Velocity command per axis.
+COMMAND = JointStateLayout(topics.AXES, position=False, velocity=True, effort=False)
+#: Proper model on the raw force; effort = the raw force.
+REFERENCE = JointStateLayout(topics.AXES)
+#: Both feed-forward models on F_v; effort = F_v.
+FEEDFORWARD = JointStateLayout(topics.FEEDFORWARD_JOINTS)
+#: Supported object, situation, split; effort[0] = peak of a blow ending now.
+TISSUE = JointStateLayout(topics.TISSUE_JOINTS, position=True, velocity=False, effort=True)
