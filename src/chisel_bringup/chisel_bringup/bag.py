@@ -719,8 +719,10 @@ class BagWriter:
     def close(self):
         """Finalize the MCAP file (summary, footer) and write ``metadata.yaml``.
 
-        Closing twice is a no-op. After a write error the file is closed without
-        a summary and :class:`BagError` is raised; :func:`repair_bag` recovers it.
+        Closing twice is a no-op. The file is closed whatever happens; if
+        finalizing fails (a write error before, or any exception while writing
+        the summary) :class:`BagError` is raised with the reason and
+        :func:`repair_bag` recovers the chunks already written.
 
         Raises
         ------
@@ -731,21 +733,24 @@ class BagWriter:
             if self._closed:
                 return
             self._closed = True
-            if self._failed is not None:
-                self._file.close()
-                raise BagError(f'bag {self._mcap_path} was not finalized after a write error '
-                               f'({self._failed}); recover it with repair_bag')
-            metadata = self._metadata()
             try:
-                self._writer.flush()
-                _add_rosbag2_record(self._writer, metadata)
-                self._writer.finish()
-                self._file.flush()
-                os.fsync(self._file.fileno())
+                if self._failed is not None:
+                    raise BagError(f'bag {self._mcap_path} was not finalized after a write '
+                                   f'error ({self._failed}); recover it with repair_bag')
+                metadata = self._metadata()
+                try:
+                    self._writer.flush()
+                    _add_rosbag2_record(self._writer, metadata)
+                    self._writer.finish()
+                    self._file.flush()
+                    os.fsync(self._file.fileno())
+                except Exception as error:  # noqa: BLE001 - any failure leaves it unfinalized
+                    first = (str(error).splitlines() or [''])[0]
+                    reason = type(error).__name__ + (f': {first}' if first else '')
+                    raise BagError(f'cannot finalize bag {self._mcap_path} ({reason}); '
+                                   'recover it with repair_bag') from error
+            finally:
                 self._file.close()
-            except OSError as error:
-                self._file.close()
-                raise BagError(f'cannot finalize bag {self._mcap_path}: {error}') from error
             _write_metadata_yaml(self._bag_dir, metadata)
 
     def __enter__(self):

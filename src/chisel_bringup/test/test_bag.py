@@ -464,3 +464,25 @@ def test_info_of_bare_mcap_file(recorded):
     assert info.files == ('run_0.mcap',)
     assert info.metadata_version == 9 and info.ros_distro == 'jazzy'
     assert info.message_count == N_WRENCH + N_JOINTS
+
+
+def test_close_after_a_failing_finish_closes_the_file_and_reports(tmp_path):
+    writer = bag.BagWriter(tmp_path / 'broken', flush_interval_s=None)
+    writer.add_topic('/wrench', WRENCH)
+    writer.write('/wrench', serialize_message(_wrench(0)), T0_NS)
+    writer.flush()
+    stream = writer._file
+
+    def finish_fails():  # fault injection: a failure that is not an OSError
+        raise RuntimeError('summary could not be built\nsecond line')
+
+    writer._writer.finish = finish_fails
+    with pytest.raises(bag.BagError) as info:
+        writer.close()
+    message = str(info.value)
+    assert 'broken_0.mcap' in message and 'RuntimeError' in message
+    assert 'repair_bag' in message and '\n' not in message
+    assert stream.closed
+    assert not (tmp_path / 'broken' / 'metadata.yaml').exists()
+    writer.close()  # a second close is a no-op
+    assert bag.repair_bag(tmp_path / 'broken').message_count == 1
