@@ -9,7 +9,8 @@ serialized bag metadata, chunked and indexed with a summary section. Such bags
 open in ``ros2 bag info/play``, Foxglove and the ``rosbags`` reader.
 
 The writer takes serialized bytes (as ``rclpy.serialization.serialize_message``
-produces them); this module never imports rclpy or message classes. Message
+produces them); of rclpy it imports only the QoS policy enums (for the policy
+names), never message classes. Message
 definitions and type hashes come from the installed ``share/<pkg>/msg`` files.
 
 Crash safety: the writer closes the current chunk and flushes and fsyncs the file
@@ -41,6 +42,7 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
 
 __all__ = [
     'BagError',
@@ -78,16 +80,12 @@ _COMPRESSION = {
     'none': CompressionType.NONE,
 }
 
-# rmw_qos_*_policy_to_str values; the integer keys are the rmw enum values that
-# rosbag2 wrote before metadata version 9.
+# rmw_qos_*_policy_to_str names are rclpy's policy enum names in lower case; the
+# integer keys are the rmw enum values that rosbag2 wrote before metadata version 9.
 _QOS_POLICIES = {
-    'history': {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'},
-    'reliability': {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
-                    4: 'best_available'},
-    'durability': {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
-                   4: 'best_available'},
-    'liveliness': {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
-                   5: 'best_available'},
+    key: {policy.value: policy.name.lower() for policy in enum}
+    for key, enum in (('history', HistoryPolicy), ('reliability', ReliabilityPolicy),
+                      ('durability', DurabilityPolicy), ('liveliness', LivelinessPolicy))
 }
 _QOS_DURATIONS = ('deadline', 'lifespan', 'liveliness_lease_duration')
 
@@ -339,50 +337,11 @@ def _normalize_qos(profile):
     return result
 
 
-_PLAIN_SCALAR_RE = re.compile(r'^[A-Za-z_/][A-Za-z0-9_/.\-]*$')
-_YAML_RESERVED = frozenset({'true', 'false', 'yes', 'no', 'on', 'off', 'y', 'n', 'null'})
-
-
-def _yaml_scalar(value):
-    if value is None:
-        return '~'
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, int):
-        return str(value)
-    value = str(value)
-    if _PLAIN_SCALAR_RE.match(value) and value.lower() not in _YAML_RESERVED:
-        return value
-    # A JSON string literal is a valid YAML double-quoted scalar.
-    return json.dumps(value)
-
-
-def _yaml_lines(node, indent):
-    """Block-style YAML laid out as yaml-cpp (rosbag2's emitter) lays it out."""
-    pad = ' ' * indent
-    lines = []
-    if isinstance(node, dict):
-        for key, value in node.items():
-            if isinstance(value, (dict, list)) and value:
-                lines.append(f'{pad}{key}:')
-                lines.extend(_yaml_lines(value, indent + 2))
-            elif isinstance(value, (dict, list)):
-                lines.append(f'{pad}{key}: {"{}" if isinstance(value, dict) else "[]"}')
-            else:
-                lines.append(f'{pad}{key}: {_yaml_scalar(value)}')
-    else:
-        for item in node:
-            if isinstance(item, dict) and item:
-                sub = _yaml_lines(item, indent + 2)
-                sub[0] = f'{pad}- {sub[0][indent + 2:]}'
-                lines.extend(sub)
-            else:
-                lines.append(f'{pad}- {_yaml_scalar(item)}')
-    return lines
-
-
 def _dump_yaml(node):
-    return '\n'.join(_yaml_lines(node, 0))
+    """Block-style YAML of plain dicts, lists and scalars (rosbag2 reads any YAML)."""
+    # width=inf: never fold a long string (a run description) over lines.
+    return yaml.safe_dump(node, default_flow_style=False, sort_keys=False,
+                          allow_unicode=True, width=math.inf).rstrip('\n')
 
 
 def _qos_string(profiles):
