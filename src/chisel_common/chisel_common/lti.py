@@ -2,51 +2,15 @@
 
 Every linear block of the force display (drive, low-pass filter, virtual model,
 phase lead) is advanced as ``s[k+1] = Phi @ s[k] + Gamma @ u[k]`` where ``(Phi,
-Gamma)`` is the exact ZOH equivalent of ``ds/dt = A s + B u`` (SPEC section 2).
-This module is numpy-only so the cores stay free of ROS and SciPy.
+Gamma)`` is the exact ZOH equivalent of ``ds/dt = A s + B u`` (docs/design.md,
+"Discretization and the cycle"). The matrix exponential is SciPy's
+(``scipy.linalg.expm``, Pade approximation with scaling and squaring).
 """
 
 import numpy as np
+from scipy.linalg import expm
 
-__all__ = ['expm', 'zoh_discretize', 'first_order_zoh']
-
-
-def expm(a):
-    """Matrix exponential by scaling and squaring of a Taylor series.
-
-    Parameters
-    ----------
-    a : array_like, shape (n, n)
-        Square matrix.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``exp(a)``.
-
-    Notes
-    -----
-    The matrix is scaled by ``2**-s`` until its 1-norm is below 0.5; there 20
-    Taylor terms leave a truncation error below 1e-25 relative, far under
-    double precision, and the squarings are exact to rounding. The blocks here
-    have ``norm(A*dt)`` well below 1, so ``s`` is 0 or a few.
-    """
-    a = np.asarray(a, dtype=float)
-    if a.ndim != 2 or a.shape[0] != a.shape[1]:
-        raise ValueError(f'expm: a must be a square matrix, got shape {a.shape}')
-    if not np.all(np.isfinite(a)):
-        raise ValueError('expm: a must be finite')
-    norm = np.linalg.norm(a, 1)
-    squarings = 0 if norm <= 0.5 else int(np.ceil(np.log2(norm / 0.5)))
-    scaled = a / (2.0 ** squarings)
-    result = np.eye(a.shape[0])
-    term = np.eye(a.shape[0])
-    for i in range(1, 21):
-        term = term @ scaled / i
-        result = result + term
-    for _ in range(squarings):
-        result = result @ result
-    return result
+__all__ = ['zoh_discretize', 'first_order_zoh']
 
 
 def zoh_discretize(a, b, dt_s):
@@ -75,8 +39,12 @@ def zoh_discretize(a, b, dt_s):
     if b.ndim == 1:
         b = b.reshape(-1, 1)
     n, m = a.shape[0], b.shape[1]
+    if a.shape != (n, n):
+        raise ValueError(f'zoh_discretize: a must be a square matrix, got shape {a.shape}')
     if b.shape[0] != n:
         raise ValueError(f'zoh_discretize: b must have {n} rows, got {b.shape[0]}')
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError('zoh_discretize: a and b must be finite')
     # Van Loan: exp([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]].
     block = np.zeros((n + m, n + m))
     block[:n, :n] = a

@@ -1,29 +1,8 @@
 import numpy as np
 import pytest
 
-from chisel_common.lti import expm, first_order_zoh, zoh_discretize
+from chisel_common.lti import first_order_zoh, zoh_discretize
 from chisel_common.testing import held_input_response
-
-
-def test_expm_of_rotation_generator_is_rotation():
-    theta = 2.7  # large enough to need squarings
-    a = np.array([[0.0, -theta], [theta, 0.0]])
-    expected = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
-    np.testing.assert_allclose(expm(a), expected, rtol=0, atol=1e-14)
-
-
-def test_expm_of_diagonal_and_nilpotent():
-    np.testing.assert_allclose(expm(np.diag([-3.0, 0.5, 40.0])),
-                               np.diag(np.exp([-3.0, 0.5, 40.0])), rtol=1e-13)
-    n = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
-    np.testing.assert_allclose(expm(n), np.eye(3) + n + n @ n / 2, rtol=0, atol=1e-15)
-
-
-def test_expm_rejects_bad_input():
-    with pytest.raises(ValueError, match='square'):
-        expm(np.zeros((2, 3)))
-    with pytest.raises(ValueError, match='finite'):
-        expm(np.array([[np.nan]]))
 
 
 def test_zoh_of_double_integrator_matches_closed_form():
@@ -46,6 +25,10 @@ def test_zoh_rejects_bad_period_and_shapes():
         zoh_discretize([[0.0]], [[1.0]], 0.0)
     with pytest.raises(ValueError, match='rows'):
         zoh_discretize([[0.0]], [[1.0], [2.0]], 0.1)
+    with pytest.raises(ValueError, match='square'):
+        zoh_discretize([[0.0, 1.0]], [[1.0]], 0.1)
+    with pytest.raises(ValueError, match='finite'):
+        zoh_discretize([[np.nan]], [[1.0]], 0.1)
 
 
 def test_held_input_response_of_integrator_is_running_sum():
