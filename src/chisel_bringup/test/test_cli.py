@@ -16,6 +16,28 @@ def test_sim_writes_a_bag_and_prints_the_figures(tmp_path, capsys):
     assert read_run(tmp_path / 'bag').num_samples == 7500
 
 
+def test_sim_reads_every_number_form_as_rcl_does(tmp_path, capsys):
+    from chisel_bringup.bag import bag_info
+    from chisel_bringup.config import load_config
+
+    text = CONFIG.read_text()
+    for old, new in (('control_period_s: 0.001', 'control_period_s: 1e-3'),
+                     ('width_m: 0.01', 'width_m: 1E-2'),
+                     ('cutoff_rad_s: 10.0', 'cutoff_rad_s: 1e1'),
+                     ('gain: [1.0, 1.0, 1.0]', 'gain: [1, 1, 1]'),
+                     ('velocity_limit_m_s: 0.76', 'velocity_limit_m_s: .76'),
+                     ('mass_kg: 2.0', 'mass_kg: 2.')):
+        assert old in text
+        text = text.replace(old, new)
+    variant = tmp_path / 'e_notation.yaml'
+    variant.write_text(text)
+    assert load_config(variant) == load_config(CONFIG)
+    assert main(['sim', '--config', str(variant), '--scenario', str(SCENARIO),
+                 '--controller', 'two_dof', '--out', str(tmp_path / 'bag')]) == 0
+    assert 'split@' in capsys.readouterr().out
+    assert bag_info(tmp_path / 'bag').custom_data['chisel.control_period_s'] == '0.001'
+
+
 def test_bad_parameter_is_one_line_naming_it(tmp_path, capsys):
     bad = tmp_path / 'bad.yaml'
     bad.write_text(CONFIG.read_text().replace('cutoff_rad_s: 10.0', 'cutoff_rad_s: -1.0'))

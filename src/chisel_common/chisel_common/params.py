@@ -24,6 +24,8 @@ from pathlib import Path
 
 import yaml
 
+from .yaml_io import load_yaml
+
 __all__ = [
     'NAMESPACE', 'ParamSpec', 'ParameterError', 'load_parameter_file',
     'node_parameters', 'resolve_parameters',
@@ -141,6 +143,10 @@ class ParamSpec:
 def load_parameter_file(path):
     """Read a ROS 2 parameter file into ``{node_key: {dotted_name: value}}``.
 
+    Values are typed as rcl's parameter-file parser types them
+    (:mod:`chisel_common.yaml_io`): ``1e-3`` is a double, ``010`` the integer 8,
+    a quoted value a string.
+
     Raises
     ------
     ParameterError
@@ -152,11 +158,13 @@ def load_parameter_file(path):
     except OSError as exc:
         raise ParameterError(f'parameter file {path}: cannot read ({exc.strerror})') from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         line = getattr(getattr(exc, 'problem_mark', None), 'line', None)
         at = f' at line {line + 1}' if line is not None else ''
-        raise ParameterError(f'parameter file {path}: not valid YAML{at}') from None
+        problem = getattr(exc, 'problem', None)
+        why = f' ({problem})' if problem and problem.startswith('duplicate key') else ''
+        raise ParameterError(f'parameter file {path}: not valid YAML{at}{why}') from None
     if not isinstance(data, dict):
         raise ParameterError(f'parameter file {path}: expected a mapping of node names')
     result = {}

@@ -60,8 +60,9 @@ message names the file and the field path, e.g.
   ``time_s + width_s <= duration_s``, ``width_s > 0``; frequencies ``>= 0``.
   Nothing is active at or after ``duration_s``.
 
-YAML 1.1 (PyYAML) reads ``1e-3`` as a string; this loader reads it as the float
-a user means, as YAML 1.2 does.
+The file is read as ROS 2 reads parameter files (:mod:`chisel_common.yaml_io`,
+rcl's typing of plain scalars): ``1e-3`` and ``.5`` are numbers, not the strings
+PyYAML's YAML 1.1 rules make of ``1e-3``.
 
 Sampling
 --------
@@ -89,11 +90,12 @@ from dataclasses import dataclass
 import math
 import numbers
 import os
-import re
 from typing import NamedTuple
 
 import numpy as np
 import yaml
+
+from chisel_common.yaml_io import load_yaml
 
 __all__ = [
     'BLOCK_SIZE', 'CHANNELS', 'Blow', 'Noise', 'Scenario', 'ScenarioError',
@@ -267,38 +269,11 @@ _NON_NEGATIVE_FIELDS = frozenset(('start_s', 'time_s', 'frequency_hz', 'f0_hz', 
 
 
 # --------------------------------------------------------------------------- YAML
-class _Loader(yaml.SafeLoader):
-    """Safe loader with YAML 1.2 floats (``1e-3``) and duplicate keys rejected."""
-
-    def construct_mapping(self, node, deep=False):
-        seen = set()
-        for key_node, _ in node.value:
-            if key_node.tag == 'tag:yaml.org,2002:merge':
-                continue
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                duplicate = key in seen
-            except TypeError:
-                continue  # unhashable key: the base class reports it properly
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f'duplicate key {key!r}', key_node.start_mark)
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-_Loader.add_implicit_resolver(
-    'tag:yaml.org,2002:float',
-    re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)
-                  |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?)$''', re.X),
-    list('-+0123456789.'))
-
-
 def _read_yaml(path):
     source = os.fspath(path)
     try:
         with open(source, encoding='utf-8') as f:
-            return yaml.load(f, Loader=_Loader), source
+            return load_yaml(f), source
     except OSError as e:
         raise ScenarioError(f'cannot read scenario file: {e.strerror or e}',
                             source=source) from None
