@@ -1,6 +1,6 @@
 """Parameters of the admittance controller node (one description for node and simulator)."""
 
-from chisel_common.params import ParamSpec, ParameterError
+from chisel_common.params import ParamSpec, ParameterError, graph_parameters
 
 from .admittance_law import CONTROLLERS, AdmittanceLaw
 from .phase_lead import PhaseLead
@@ -8,12 +8,10 @@ from .phase_lead import PhaseLead
 __all__ = ['ADMITTANCE_PARAMETERS', 'make_admittance_law']
 
 ADMITTANCE_PARAMETERS = (
-    ParamSpec('control_period_s', 0.001, 'Control period [s].', min=1e-5, max=0.1,
-              read_only=True),
-    ParamSpec('timing_mode', 'realtime',
-              'realtime: compute on each model output with the latest drive state; lockstep:'
-              ' compute step k once reference, feedforward and joint state k are in.',
-              choices=('realtime', 'lockstep'), read_only=True),
+    *graph_parameters(
+        'Control period [s].',
+        'realtime: compute on each model output with the latest drive state; lockstep:'
+        ' compute step k once reference, feedforward and joint state k are in.'),
     ParamSpec('controller', 'two_dof',
               'two_dof: feed-forward on the modified model plus phase-lead feedback (Fig 12);'
               ' conventional: the proper model on the filtered force (Fig 2).',

@@ -10,11 +10,11 @@ import sys
 import time
 from pathlib import Path
 
+from chisel_admittance.admittance_law import CONTROLLERS
+
 from .cli_common import UserError, require_empty_dir
 
 __all__ = ['main', 'UserError']
-
-CONTROLLERS = ('two_dof', 'conventional')
 
 
 def _common(p, out=True):
@@ -179,7 +179,7 @@ def cmd_demo(args):
     _load(args)  # validate the config and scenario before starting processes
     scenario = args.scenario or 'config/scenarios/default.yaml'
     results, runs = {}, []
-    for controller in ('conventional', 'two_dof'):
+    for controller in CONTROLLERS[::-1]:  # conventional first, as the paper shows them
         run_dir = out / f'demo_{controller}'
         if run_dir.exists():
             shutil.rmtree(run_dir)  # the demo's own output from an earlier run

@@ -6,6 +6,8 @@ other subcommands start fast.
 
 import math
 
+from chisel_admittance.admittance_law import CONTROLLERS
+
 from .cli_common import UserError
 
 __all__ = ['register']
@@ -113,8 +115,7 @@ def cmd_sweep(args):
     w = _frequencies(args.frequencies or DEFAULT_FREQUENCIES_RAD_S, dt)
     if not (math.isfinite(args.settle_s) and args.settle_s >= 0.0):
         raise _user_error(f'--settle-s must be >= 0, got {args.settle_s:g}')
-    controllers = ('conventional', 'two_dof') if args.controller == 'both' \
-        else (args.controller,)
+    controllers = CONTROLLERS[::-1] if args.controller == 'both' else (args.controller,)
     checks = []
     print(f"{'controller':<14}{'w rad/s':>9}{'axis':>5}{'gain dB':>10}{'analytic':>10}"
           f"{'diff':>8}{'phase deg':>11}{'analytic':>10}{'diff':>8}  ok")
@@ -170,7 +171,7 @@ def register(sub):
     p = sub.add_parser('sweep', help='measured vs analytic closed-loop response in air')
     p.add_argument('--config', default=DEFAULT_CONFIG,
                    help='ROS 2 parameter file (default: %(default)s)')
-    p.add_argument('--controller', choices=('both', 'two_dof', 'conventional'), default='both')
+    p.add_argument('--controller', choices=('both',) + CONTROLLERS, default='both')
     p.add_argument('--frequencies', type=float, nargs='+', default=None, metavar='W',
                    help='frequencies [rad/s] (default: 0.1 0.2 0.5 1 2 5 10 20 30, about 25 s;'
                    ' the lowest sets the run length)')

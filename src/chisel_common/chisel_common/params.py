@@ -27,11 +27,14 @@ import yaml
 from .yaml_io import load_yaml
 
 __all__ = [
-    'NAMESPACE', 'ParamSpec', 'ParameterError', 'load_parameter_file',
-    'node_parameters', 'resolve_parameters',
+    'NAMESPACE', 'TIMING_MODES', 'ParamSpec', 'ParameterError', 'graph_parameters',
+    'load_parameter_file', 'node_parameters', 'resolve_parameters',
 ]
 
 NAMESPACE = '/chisel'
+
+#: Values of the ``timing_mode`` parameter every graph node has.
+TIMING_MODES = ('realtime', 'lockstep')
 
 
 class ParameterError(ValueError):
@@ -138,6 +141,34 @@ class ParamSpec:
         if too_low or too_high:
             raise ParameterError(f'{where}: must be {self.range_text()}, got {value!r}')
         return value
+
+
+def graph_parameters(period_description, timing_description):
+    """Return the specs of ``control_period_s`` and ``timing_mode``, shared by every node.
+
+    The name, default, range and read-only flag are fixed here, once, because
+    the graph only works if every node agrees on them (``chisel sim`` checks the
+    period is the same for all); each node says in its own words what the
+    period and the two modes mean for it.
+
+    Parameters
+    ----------
+    period_description : str
+        What the period is for this node, with unit.
+    timing_description : str
+        What ``realtime`` and ``lockstep`` mean for this node.
+
+    Returns
+    -------
+    tuple of ParamSpec
+        ``(control_period_s, timing_mode)``.
+    """
+    return (
+        ParamSpec('control_period_s', 0.001, period_description, min=1e-5, max=0.1,
+                  read_only=True),
+        ParamSpec('timing_mode', 'realtime', timing_description, choices=TIMING_MODES,
+                  read_only=True),
+    )
 
 
 def load_parameter_file(path):

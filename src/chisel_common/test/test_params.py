@@ -1,6 +1,7 @@
 import pytest
 
-from chisel_common.params import (ParamSpec, ParameterError, load_parameter_file,
+from chisel_common.params import (TIMING_MODES, ParamSpec, ParameterError, graph_parameters,
+                                  load_parameter_file,
                                   node_parameters, resolve_parameters)
 
 SPECS = (
@@ -76,3 +77,14 @@ def test_bad_parameter_files(tmp_path, text, message):
 def test_missing_parameter_file(tmp_path):
     with pytest.raises(ParameterError, match='cannot read'):
         load_parameter_file(tmp_path / 'missing.yaml')
+
+
+def test_graph_parameters_fix_everything_but_the_description():
+    period, mode = graph_parameters('Period of this node [s].', 'What the modes mean here.')
+    assert (period.name, period.default, period.min, period.max, period.read_only) == (
+        'control_period_s', 0.001, 1e-5, 0.1, True)
+    assert (mode.name, mode.default, mode.choices, mode.read_only) == (
+        'timing_mode', 'realtime', TIMING_MODES, True)
+    assert period.description == 'Period of this node [s].'
+    with pytest.raises(ParameterError, match="must be one of realtime, lockstep"):
+        mode.validate('fast')

@@ -1,18 +1,16 @@
 """Parameters of the drive simulator node (one description for node and simulator)."""
 
-from chisel_common.params import ParamSpec, ParameterError
+from chisel_common.params import ParamSpec, ParameterError, graph_parameters
 
 from .drive import Drive
 
 __all__ = ['DRIVE_PARAMETERS', 'make_drive']
 
 DRIVE_PARAMETERS = (
-    ParamSpec('control_period_s', 0.001, 'Control period [s]; the drive steps once per period.',
-              min=1e-5, max=0.1, read_only=True),
-    ParamSpec('timing_mode', 'realtime',
-              'realtime: step on a wall-clock timer; lockstep: step when the command of the'
-              ' current cycle has arrived and publish /clock.',
-              choices=('realtime', 'lockstep'), read_only=True),
+    *graph_parameters(
+        'Control period [s]; the drive steps once per period.',
+        'realtime: step on a wall-clock timer; lockstep: step when the command of the'
+        ' current cycle has arrived and publish /clock.'),
     ParamSpec('time_constant_s', (0.00493, 0.00491, 0.00576),
               'Drive time constant T_m per axis x, y, z [s] (paper Eq 8).', min=0.0,
               min_exclusive=True, max=1.0),

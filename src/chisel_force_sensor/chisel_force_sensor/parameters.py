@@ -1,16 +1,14 @@
 """Parameters of the force sensor node (one description for node and simulator)."""
 
-from chisel_common.params import ParamSpec
+from chisel_common.params import ParamSpec, graph_parameters
 
 __all__ = ['FORCE_SENSOR_PARAMETERS']
 
 FORCE_SENSOR_PARAMETERS = (
-    ParamSpec('control_period_s', 0.001, 'Sample period [s].', min=1e-5, max=0.1,
-              read_only=True),
-    ParamSpec('timing_mode', 'realtime',
-              'realtime: sample on a wall-clock timer; lockstep: publish sample k when the'
-              ' drive clock reaches step k - lookahead_samples.',
-              choices=('realtime', 'lockstep'), read_only=True),
+    *graph_parameters(
+        'Sample period [s].',
+        'realtime: sample on a wall-clock timer; lockstep: publish sample k when the'
+        ' drive clock reaches step k - lookahead_samples.'),
     ParamSpec('source', 'scenario',
               'scenario: the scripted operator of scenario_file; bag: the wrench recorded in'
               ' bag_path (operator replay).', choices=('scenario', 'bag'), read_only=True),

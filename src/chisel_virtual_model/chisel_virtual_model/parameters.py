@@ -1,6 +1,6 @@
 """Parameters of the virtual model node (one description for node and simulator)."""
 
-from chisel_common.params import ParamSpec, ParameterError
+from chisel_common.params import ParamSpec, ParameterError, graph_parameters
 from chisel_common.topics import AXES
 
 from .chiseling import ChiselingModel
@@ -12,12 +12,10 @@ __all__ = ['VIRTUAL_MODEL_PARAMETERS', 'make_chiseling_model']
 _POS = dict(min=0.0, min_exclusive=True)
 
 VIRTUAL_MODEL_PARAMETERS = (
-    ParamSpec('control_period_s', 0.001, 'Control period [s].', min=1e-5, max=0.1,
-              read_only=True),
-    ParamSpec('timing_mode', 'realtime',
-              'realtime: compute on each wrench with the latest drive state; lockstep: compute'
-              ' step k once wrench k and joint state k are both in.',
-              choices=('realtime', 'lockstep'), read_only=True),
+    *graph_parameters(
+        'Control period [s].',
+        'realtime: compute on each wrench with the latest drive state; lockstep: compute'
+        ' step k once wrench k and joint state k are both in.'),
     ParamSpec('chiseling_axis', 'y', 'Axis the tissue lies along.', choices=AXES,
               read_only=True),
     ParamSpec('low_pass.cutoff_rad_s', 10.0, 'Low-pass cut-off w_f [rad/s] (paper Eq 17).',
