@@ -2,18 +2,21 @@
 
 Messages are published serialized, as recorded (no decode), on publishers
 whose reliability and durability come from the bag's offered QoS profiles.
-Scheduling is computed by :func:`schedule` (pure, tested on its own); the rclpy
-side only sleeps and publishes.
+When each message is due is computed by :func:`schedule`, and the waiting by
+:func:`pace` (both ROS-free, tested with a fake clock); the rclpy side only
+publishes.
 """
 
 from dataclasses import dataclass, field
+import math
 import time
 
 import yaml
 
 from .bag import bag_info, read_messages
 
-__all__ = ['PlayOptions', 'PlayStats', 'schedule', 'parse_remaps', 'qos_from_metadata', 'play']
+__all__ = ['PlayOptions', 'PlayStats', 'schedule', 'pace', 'parse_remaps', 'qos_from_metadata',
+           'play']
 
 
 @dataclass
@@ -202,41 +205,71 @@ def _wait_for_subscribers(node, pubs, options, should_stop):
     time.sleep(0.2)  # matched on our side; let the other side finish matching too
 
 
+def pace(scheduled, publish, *, tick=None, tick_period_s=None, should_stop=lambda: False,
+         monotonic=time.monotonic, sleep=time.sleep):
+    """Publish ``(due_s, message)`` pairs on time, with optional periodic ticks.
+
+    The time base starts at the first message. ``tick(now_s)`` (the ``/clock``)
+    fires on the absolute grid ``0, P, 2P, ...``; a player that is late (a
+    stall) fires one tick to catch up and then sleeps to the next grid point
+    after now, so missed ticks are skipped, not burst, and it never spins.
+    ROS-free: ``monotonic`` and ``sleep`` may be a test's fake clock.
+
+    Returns
+    -------
+    bool
+        False if ``should_stop`` ended it early.
+    """
+    start = None
+    next_tick = 0.0
+    for due, msg in scheduled:
+        if start is None:
+            start = monotonic()
+        while True:
+            now = monotonic() - start
+            if tick is not None and now >= next_tick:
+                tick(now)
+                next_tick += tick_period_s * (math.floor((now - next_tick) / tick_period_s) + 1)
+                while next_tick <= now:  # rounding of the floor above
+                    next_tick += tick_period_s
+            wait = due - now
+            if wait <= 0.0:
+                break
+            if should_stop():
+                return False
+            sleep(min(wait, next_tick - now, 0.05) if tick is not None else min(wait, 0.05))
+        publish(msg)
+        if should_stop():
+            return False
+    return True
+
+
 def _play_once(bag_path, selected, pubs, clock_pub, options, stats, should_stop):
     from rosgraph_msgs.msg import Clock
 
     from chisel_common.messages import stamp_from_ns
 
-    clock_period = 1.0 / options.clock_hz if options.clock_hz else None
-    next_clock = 0.0
     offset_ns = int(round(options.start_offset_s * 1e9))
-    first_ns = start = first_publish = None
+    first = {}
     wall_before = stats.wall_s
-    for due, msg in schedule(read_messages(bag_path, topics=selected), offset_ns, options.rate):
-        if start is None:
-            # The clock starts with the first message read, not before opening the file.
-            start = time.monotonic()
-            first_ns = msg.log_time_ns
-        while True:
-            now = time.monotonic() - start
-            if clock_pub is not None and now >= next_clock:
-                clock_pub.publish(Clock(clock=stamp_from_ns(
-                    first_ns + int(now * options.rate * 1e9))))
-                # After a stall, skip the missed ticks instead of bursting them.
-                next_clock = max(next_clock + clock_period, now)
-            wait = due - now
-            if wait <= 0.0:
-                break
-            if should_stop():
-                return
-            limit = next_clock - now if clock_pub is not None else wait
-            time.sleep(min(wait, max(limit, 0.0), 0.05))
+
+    def scheduled():
+        for due, msg in schedule(read_messages(bag_path, topics=selected), offset_ns,
+                                 options.rate):
+            first.setdefault('ns', msg.log_time_ns)
+            yield due, msg
+
+    def tick(now):
+        clock_pub.publish(Clock(clock=stamp_from_ns(first['ns'] + int(now * options.rate * 1e9))))
+
+    def publish(msg):
         pubs[msg.topic].publish(msg.data)
         published_at = time.monotonic()
-        if first_publish is None:
-            first_publish = published_at
+        first_publish = first.setdefault('publish', published_at)
         stats.wall_s = wall_before + published_at - first_publish
         name = options.remaps.get(msg.topic, msg.topic)
         stats.published[name] = stats.published.get(name, 0) + 1
-        if should_stop():
-            return
+
+    pace(scheduled(), publish, tick=tick if clock_pub is not None else None,
+         tick_period_s=1.0 / options.clock_hz if options.clock_hz else None,
+         should_stop=should_stop)
