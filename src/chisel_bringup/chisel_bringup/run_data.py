@@ -95,8 +95,10 @@ def meta_from_custom_data(custom_data):
 def read_run(bag_path):
     """Decode a bag's six signal topics into a :class:`RunData`.
 
-    Messages are aligned by header stamp (the stamp of sensor sample ``k``);
-    only cycles present on every model-side topic are kept, so a run cut short
+    Messages are aligned by header stamp (the stamp of sensor sample ``k``),
+    one per stamp and topic, the first received winning
+    (:func:`chisel_common.bag_reading.messages_by_stamp`); only cycles present
+    on every model-side topic are kept, so a run cut short
     (a killed recorder) still decodes. The drive's joint states carry the
     drive's own sample time: equal to ``t_k`` in lock-step and in the
     simulator. In a realtime run the drive state has its own stamps and the
@@ -113,19 +115,19 @@ def read_run(bag_path):
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
 
-    from chisel_common.messages import joint_field, ns_from_stamp, wrench_values
-    from .bag import bag_info, read_messages
+    from chisel_common.bag_reading import messages_by_stamp
+    from chisel_common.messages import joint_field, wrench_values
+    from .bag import bag_info
 
     info = bag_info(bag_path)
     present = {t.name for t in info.topics}
     missing = [t for t in topics.GRAPH_TOPICS if t not in present]
     if missing:
         raise ValueError(f'{bag_path}: bag lacks signal topics {missing}')
-    by_topic = {t: {} for t in topics.GRAPH_TOPICS}
-    for rec in read_messages(bag_path, topics=topics.GRAPH_TOPICS):
-        cls = WrenchStamped if rec.topic == topics.WRENCH else JointState
-        msg = deserialize_message(rec.data, cls)
-        by_topic[rec.topic][ns_from_stamp(msg.header.stamp)] = msg
+    by_topic = {
+        topic: {t: deserialize_message(data, WrenchStamped if topic == topics.WRENCH
+                                       else JointState) for t, data in by_stamp.items()}
+        for topic, by_stamp in messages_by_stamp(bag_path, topics.GRAPH_TOPICS).items()}
     # The model publishes wrench-stamped outputs for every sample it takes;
     # the command and the drive state are joined "as of" t_k (see above).
     asof = (topics.COMMAND, topics.JOINT_STATES)
