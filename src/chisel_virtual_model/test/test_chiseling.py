@@ -1,0 +1,119 @@
+"""ChiselingModel (one model cycle) against closed-form references and the blow rule.
+
+References: Table 1 (b) in air, ``m dv/dt + c v = F`` from rest with ``F`` held,
+gives ``v = F/c (1 - exp(-c t/m))`` and ``x = F/c (t - m/c (1 - exp(-c t/m)))``;
+the low-pass filter gives ``F_v = F (1 - exp(-w_f t))``; a blow that ends moves
+``z`` by Eq 15, ``6.38e-5 F_peak - 3.81e-4`` m, never negative, and ``z > delta`` is
+the split (docs/design.md, "Blows, the supported object, the situation").
+"""
+
+import numpy as np
+import pytest
+
+from chisel_virtual_model.chiseling import ChiselingModel
+from chisel_virtual_model.supported_object import BlowDetector, SupportedObject
+from chisel_virtual_model.virtual_model import ModelParameters
+
+DT = 0.001
+CONTACT = ModelParameters(100.0, 1.2e4, 3.6e5)
+AIR = ModelParameters(2.0, 20.0, 0.0)
+BEHIND_TISSUE = [0.0, -0.02, 0.0]  # the drive 20 mm before the entry surface: in air
+
+
+def _model(**kw):
+    return ChiselingModel(CONTACT, AIR, 10.0, DT, chiseling_axis=1, **kw)
+
+
+def _eq15(peak_n):
+    return max(0.0, 6.38e-5 * peak_n - 3.81e-4)
+
+
+@pytest.mark.parametrize('axis', [0, 1])
+def test_in_air_the_reference_follows_the_first_order_response(axis):
+    model = _model()
+    force = 3.0
+    f = [0.0, 0.0, 0.0]
+    f[axis] = force
+    outs = [model.step(f, BEHIND_TISSUE) for _ in range(1500)]
+    t = np.arange(len(outs)) * DT
+    m, c = AIR.mass_kg, AIR.damping_ns_m
+    decay = -np.expm1(-c * t / m)
+    v = np.array([o.reference_velocity_m_s[axis] for o in outs])
+    x = np.array([o.reference_position_m[axis] for o in outs])
+    np.testing.assert_allclose(v, force / c * decay, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(x, force / c * (t - m / c * decay), rtol=1e-9, atol=1e-15)
+    assert not any(o.contact for o in outs)
+
+
+def test_the_filtered_force_is_the_held_low_pass_response():
+    model = _model()
+    outs = [model.step([0.0, 5.0, 0.0], BEHIND_TISSUE) for _ in range(400)]
+    t = np.arange(len(outs)) * DT
+    f_v = np.array([o.filtered_force_n[1] for o in outs])
+    np.testing.assert_allclose(f_v, 5.0 * -np.expm1(-10.0 * t), rtol=1e-12, atol=1e-15)
+
+
+def _blow(model, peak, drive=(0.0, 0.0, 0.0)):
+    """Push a blow of ``peak`` N through the model; return the outputs of its samples."""
+    return [model.step([0.0, f, 0.0], list(drive)) for f in (0.5 * peak, peak, 0.5 * peak, 0.0)]
+
+
+def test_a_blow_that_ends_advances_z_by_eq15_at_that_cycle():
+    model = _model()
+    outs = _blow(model, 70.0)
+    assert [o.blow_peak_n for o in outs] == [0.0, 0.0, 0.0, 70.0]  # ends below F_d - h = 28
+    assert [o.supported_position_m for o in outs[:3]] == [0.0, 0.0, 0.0]
+    assert outs[3].blow_advance_m == pytest.approx(_eq15(70.0), rel=1e-12)
+    assert outs[3].supported_position_m == pytest.approx(0.004085, rel=1e-12)
+    assert not outs[3].split
+
+
+def test_a_blow_never_moves_z_backwards():
+    # A dead band of 2 N lets a 4 N blow through; Eq 15 gives 6.38e-5*4 - 3.81e-4 < 0.
+    model = _model(blow_detector=BlowDetector(2.0, 1.0))
+    outs = [model.step([0.0, f, 0.0], [0.0, 0.0, 0.0]) for f in (4.0, 0.0)]
+    assert outs[1].blow_peak_n == 4.0
+    assert outs[1].blow_advance_m == 0.0 and outs[1].supported_position_m == 0.0
+
+
+def test_a_blow_with_the_drive_before_z_does_not_advance():
+    model = _model()
+    outs = _blow(model, 80.0, drive=BEHIND_TISSUE)
+    assert outs[3].blow_peak_n == 80.0 and outs[3].blow_advance_m == 0.0
+    assert outs[3].supported_position_m == 0.0
+
+
+def test_blows_split_the_tissue_when_z_passes_its_width():
+    model = _model(supported_object=SupportedObject(width_m=0.01))
+    z = 0.0
+    for peak in (70.0, 75.0):
+        outs = _blow(model, peak, drive=(0.0, z, 0.0))
+        z += _eq15(peak)
+        assert outs[3].supported_position_m == pytest.approx(z, rel=1e-12)
+        assert not outs[3].split
+    outs = _blow(model, 80.0, drive=(0.0, z, 0.0))
+    z += _eq15(80.0)
+    assert z > 0.01
+    assert outs[3].split and outs[3].supported_position_m == pytest.approx(z, rel=1e-12)
+    # Split is latched: the chiseling axis stays in air, further blows do nothing.
+    after = _blow(model, 80.0, drive=(0.0, 0.005, 0.0))
+    assert all(o.split and not o.contact for o in after)
+    assert after[3].blow_advance_m == 0.0
+
+
+def test_contact_holds_with_pressing_force_between_z_and_delta():
+    model = _model()
+    outs = [model.step([0.0, 1.0, 0.0], [0.0, 0.002, 0.0]) for _ in range(3)]
+    # F_v is 0 at k = 0 (the filter's state), positive after: Eq 14 needs F_v > 0.
+    assert [o.contact for o in outs] == [False, True, True]
+    outs = [model.step([0.0, 1.0, 0.0], [0.0, 0.02, 0.0]) for _ in range(2)]
+    assert not any(o.contact for o in outs)  # beyond delta
+
+
+def test_bad_samples_are_rejected_and_the_last_good_one_used():
+    model = _model()
+    model.step([1.0, 2.0, 3.0], BEHIND_TISSUE)
+    out = model.step([np.nan, 0.0, 0.0], BEHIND_TISSUE)
+    assert out.rejected and list(out.force_n) == [1.0, 2.0, 3.0]
+    out = model.step([0.0, 2500.0, 0.0], BEHIND_TISSUE)
+    assert out.rejected and model.rejected_samples == 2
