@@ -3,7 +3,7 @@
 A lock-step graph run recorded with the conventional controller is replayed,
 with the sensor publishing the recorded wrench (``source: bag``), through the
 2 DOF controller; the result must equal the in-process simulator of that
-recorded force with the 2 DOF controller (SPEC section 5).
+recorded force with the 2 DOF controller (docs/design.md, *Recording and replay*).
 """
 
 import numpy as np

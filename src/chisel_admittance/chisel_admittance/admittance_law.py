@@ -1,4 +1,4 @@
-"""Conventional and 2 DOF admittance control laws (SPEC section 2, paper Fig 2, 3, 12).
+"""Conventional and 2 DOF admittance control laws (paper Fig 2, 3, 12).
 
 * conventional: ``u = v[P_V(F_v)]``, the proper model on the filtered force;
 * 2 DOF: ``u = v[P~_V(F_v)] + C (x[P_V(F)] - x_d)``.

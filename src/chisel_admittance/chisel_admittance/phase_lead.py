@@ -2,8 +2,8 @@
 
 ``C(s) = k (1 + alpha T s) / (1 + T s) = k alpha + k (1 - alpha) / (1 + T s)``:
 a direct term plus a first-order lag state ``q`` with ``T dq/dt = -q + e``.
-The output at ``t_k`` is ``k alpha e_k + k (1 - alpha) q_k`` (SPEC section 2, step
-5); ``q`` then advances with ``e_k`` held (exact ZOH).
+The output at ``t_k`` is ``k alpha e_k + k (1 - alpha) q_k`` (docs/design.md,
+*Discretization and the cycle*, step 5); ``q`` then advances with ``e_k`` held (exact ZOH).
 """
 
 import numpy as np

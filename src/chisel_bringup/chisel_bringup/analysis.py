@@ -1,4 +1,4 @@
-"""Events, phases and error figures of a run (SPEC sections 8-9).
+"""Events, phases and error figures of a run (docs/analysis.md).
 
 Computing only: every function takes a :class:`~chisel_bringup.run_data.RunData`
 and returns plain data (dataclasses and dicts of floats) that the CLI prints as
@@ -7,7 +7,8 @@ a table or JSON and the plot module draws. No matplotlib here.
 Decisions (also in docs/analysis.md):
 
 * the reference is the proper model on the raw force, ``x_ref = x[P_V(F)]``,
-  and the errors are ``|x_ref - x_d|`` and ``|v_ref - v_d|`` (SPEC section 2);
+  and the errors are ``|x_ref - x_d|`` and ``|v_ref - v_d|`` (docs/design.md,
+  *The blocks and the two controllers*);
 * phases, one per sample: **chiseling** from the start of the first mallet
   blow (raw force on the chiseling axis reaches the dead band) until the
   split; **after_split** from the split on; before the first blow, samples in

@@ -1,7 +1,8 @@
 """rosbag2-compatible MCAP bags written and read in pure Python.
 
 A bag is a directory ``BAG_DIR/`` holding ``metadata.yaml`` and ``BAG_DIR_0.mcap``,
-laid out the way rosbag2 Jazzy's MCAP storage plugin writes them (SPEC section 5):
+laid out the way rosbag2 Jazzy's MCAP storage plugin writes them (docs/design.md,
+*Recording and replay*):
 profile ``ros2``, schema encoding ``ros2msg`` carrying the full concatenated
 message definition, message encoding ``cdr``, per-channel ``offered_qos_profiles``
 and ``topic_type_hash`` metadata, a ``rosbag2`` metadata record holding the

@@ -9,12 +9,12 @@ Computing only (no matplotlib); ``chisel bode`` prints the margins and
 * Closed loops in air, force -> drive velocity, built from the block diagrams
   (Fig 2 and Fig 12) with :func:`control.interconnect`, not from the closed-form
   expressions: ``s G_conv``, ``s G_2dof`` and the ideal ``s P_V``. They must
-  equal the SPEC section 2 formulas
+  equal the closed forms of docs/design.md
   (:func:`chisel_bringup.sweep.analytic_velocity_response`) to rounding; the
   tests check that.
 * :func:`check_sweep` compares a measured :class:`~chisel_bringup.sweep.FrequencyResponse`
   with these closed loops (per point, on the axis it was measured on) against
-  the SPEC section 9 tolerances (0.5 dB, 5 degrees).
+  the tolerances of docs/design.md, *Acceptance figures* (0.5 dB, 5 degrees).
 
 Everything is continuous time. The 1 kHz loop adds about one period of lag
 (see ``sweep.measure_velocity_response``), which moves the phase margin by
@@ -38,7 +38,8 @@ __all__ = ['StabilityMargins', 'LoopDesign', 'SweepCheck', 'loop_design',
 #: Frequency grid of :func:`loop_design` [rad/s]: Fig 11's range and beyond 1/T_m.
 DEFAULT_DESIGN_FREQUENCIES_RAD_S = np.logspace(-2, 3, 501)
 
-#: SPEC section 9: the measured closed loop must match the analytic one this closely.
+#: docs/design.md, *Acceptance figures*: the measured closed loop must match the analytic
+#: one this closely.
 GAIN_TOLERANCE_DB = 0.5
 PHASE_TOLERANCE_DEG = 5.0
 

@@ -134,7 +134,7 @@ def cmd_sweep(args):
     failed = sum(int(np.sum(~c.within_tolerance)) for c in checks)
     print(f'{sum(c.measured.frequencies_rad_s.size for c in checks) - failed} of'
           f' {sum(c.measured.frequencies_rad_s.size for c in checks)} points within {tol}'
-          ' of the analytic closed loop (SPEC section 9)')
+          ' of the analytic closed loop (docs/design.md, Acceptance figures)')
     if out is not None:
         from .plot import plot_sweep
         span = np.logspace(np.log10(w.min() / 3.0), np.log10(w.max() * 3.0), 300)

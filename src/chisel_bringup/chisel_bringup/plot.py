@@ -437,7 +437,7 @@ def plot_sweep(measured, analytic, path):
     measured : FrequencyResponse or SweepCheck, or a sequence of them
         From :func:`chisel_bringup.sweep.measure_velocity_response` or
         :func:`chisel_bringup.design.check_sweep`; with checks, a second row
-        shows the deviations against the SPEC section 9 tolerance band.
+        shows the deviations against the acceptance tolerance band.
     analytic : LoopDesign
         The analytic curves (its axis), :func:`chisel_bringup.design.loop_design`.
     path : path-like
@@ -506,7 +506,7 @@ def plot_sweep(measured, analytic, path):
         dp.set_ylim(-1.5 * tol_p, 1.5 * tol_p)
         dg.set_ylabel('measured − analytic [dB]')
         dp.set_ylabel('measured − analytic [deg]')
-        dg.set_title(f'gain deviation (band: ±{tol_g:g} dB, SPEC §9;'
+        dg.set_title(f'gain deviation (band: ±{tol_g:g} dB, acceptance;'
                      ' each point against its own axis)', loc='left')
         dp.set_title(f'phase deviation (band: ±{tol_p:g}°)', loc='left')
         dg.legend(loc='lower left', fontsize=9)

@@ -1,6 +1,6 @@
-"""In-process simulation of the whole force display loop (SPEC section 2).
+"""In-process simulation of the whole force display loop (docs/design.md).
 
-The same cores the nodes call, chained in the cycle order of SPEC section 2, in
+The same cores the nodes call, chained in the cycle order of docs/design.md, in
 one process: the reference a lock-step graph run must reproduce to 1e-12, and
 the fast path for analysis, sweeps and tests.
 """

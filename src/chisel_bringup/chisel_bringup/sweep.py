@@ -1,9 +1,9 @@
-"""Frequency response of the closed loop in air: measured and analytic (SPEC section 9).
+"""Frequency response of the closed loop in air, measured and analytic (docs/design.md).
 
 :func:`measure_velocity_response` drives the in-process simulator (the real
 cores, in the real cycle order) with sine forces, one frequency per axis, and
 fits the steady-state drive velocity; :func:`analytic_velocity_response`
-evaluates ``s G_conv`` and ``s G_2dof`` of SPEC section 2 at ``s = j w``.
+evaluates ``s G_conv`` and ``s G_2dof`` of docs/design.md at ``s = j w``.
 Computing only; ``chisel sweep`` prints and plots.
 """
 
@@ -80,7 +80,7 @@ def measure_velocity_response(config, controller, frequencies_rad_s=DEFAULT_FREQ
 
     The 1 kHz loop lags the continuous one by about one period ``dt`` (the
     force sample and the command are each held for a period, dt/2 each):
-    1.7 degrees at 30 rad/s, inside the 5 degree acceptance of SPEC section 9.
+    1.7 degrees at 30 rad/s, inside the 5 degree acceptance of docs/design.md.
 
     Returns
     -------

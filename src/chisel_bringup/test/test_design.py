@@ -1,4 +1,4 @@
-"""design: margins against an independent calculation; block diagrams against SPEC formulas."""
+"""design: margins against an independent calculation; block diagrams against the closed forms."""
 
 import numpy as np
 import pytest
@@ -86,7 +86,7 @@ def test_open_loop_responses_are_the_products(config, design):
 @pytest.mark.parametrize('axis', ['x', 'y', 'z'])
 @pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
 def test_block_diagrams_equal_the_spec_formulas(config, controller, axis):
-    # control.interconnect of Fig 2 / Fig 12 against the closed forms of SPEC section 2.
+    # control.interconnect of Fig 2 / Fig 12 against the closed forms in docs/design.md.
     w = np.logspace(-2, 3, 301)
     d = loop_design(config, axis=axis, frequencies_rad_s=w)
     expected = analytic_velocity_response(config, controller, w, axis)

@@ -1,4 +1,4 @@
-"""SPEC section 9: the simulated loop in air matches s G_conv and s G_2dof."""
+"""Acceptance figures (docs/design.md): the simulated loop in air matches s G_conv, s G_2dof."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Default topic, frame and joint names of the chisel graph (SPEC section 4)."""
+"""Default topic, frame and joint names of the chisel graph (docs/design.md, *Topic contract*)."""
 
 __all__ = [
     'AXES', 'WRENCH', 'REFERENCE', 'FEEDFORWARD', 'TISSUE', 'COMMAND', 'JOINT_STATES',

@@ -2,7 +2,7 @@
 
 ``T_m dv/dt = -v + K_m (u + d)``, ``dx/dt = v`` per translational axis, advanced
 with the exact zero-order-hold solution over one control period. The device
-limits of SPEC section 3 are applied on top: the velocity command saturates at
+limits of docs/design.md, *Device limits*, are applied on top: the velocity command saturates at
 the drive's maximum velocity and the carriage stops hard at the ends of travel.
 """
 

@@ -1,4 +1,4 @@
-"""The virtual-model side of one control cycle (SPEC section 2, steps 3-6).
+"""The virtual-model side of one control cycle (docs/design.md, cycle steps 3-6).
 
 :class:`ChiselingModel` chains the low-pass filter, the blow detector, the
 supported object, the situation (Eq 14), the proper model driven by the raw
@@ -62,7 +62,7 @@ class ChiselingModel:
     supported_object : SupportedObject
     force_range_n : float
         Largest plausible force magnitude; a sample beyond it, or non-finite,
-        is rejected and the last good sample is used instead (SPEC section 6).
+        is rejected and the last good sample is used instead (docs/design.md, *Safety*).
     num_axes : int
     """
 

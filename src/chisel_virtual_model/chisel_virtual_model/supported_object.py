@@ -1,6 +1,6 @@
 """Mallet blows, the supported object and the switching condition (paper Eq 14-16).
 
-Decisions of SPEC section 2 implemented here:
+Decisions of docs/design.md, *Blows, the supported object, the situation*:
 
 * a blow starts when the raw force on the chiseling axis rises to the dead band
   ``F_d`` or above and ends when it falls below ``F_d - h``; its strength is its

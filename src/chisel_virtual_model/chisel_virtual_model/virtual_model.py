@@ -2,9 +2,9 @@
 
 ``m a + c (v - dz/dt) + k (x - z) = F`` with the parameters of Table 1 chosen per
 axis and per cycle by the situation (Eq 14). ``z`` is piecewise constant
-(SPEC section 2, Decision), so over one period the model is an LTI system in
-``(x - z, v)`` driven by the held force: advanced with its exact ZOH
-equivalent. The discretization of both situations is computed once, at
+(docs/design.md, *Blows, the supported object, the situation*), so over one
+period the model is an LTI system in ``(x - z, v)`` driven by the held force:
+advanced with its exact ZOH equivalent. The discretization of both situations is computed once, at
 construction; switching only selects which one applies, and the states ``x``
 and ``v`` carry over unchanged.
 """
