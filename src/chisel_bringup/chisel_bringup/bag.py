@@ -1,7 +1,8 @@
 """rosbag2-compatible MCAP bags written and read in pure Python.
 
 A bag is a directory ``BAG_DIR/`` holding ``metadata.yaml`` and ``BAG_DIR_0.mcap``,
-laid out the way rosbag2 Jazzy's MCAP storage plugin writes them (SPEC section 5):
+laid out the way rosbag2 Jazzy's MCAP storage plugin writes them (docs/design.md,
+*Recording and replay*):
 profile ``ros2``, schema encoding ``ros2msg`` carrying the full concatenated
 message definition, message encoding ``cdr``, per-channel ``offered_qos_profiles``
 and ``topic_type_hash`` metadata, a ``rosbag2`` metadata record holding the
@@ -9,7 +10,8 @@ serialized bag metadata, chunked and indexed with a summary section. Such bags
 open in ``ros2 bag info/play``, Foxglove and the ``rosbags`` reader.
 
 The writer takes serialized bytes (as ``rclpy.serialization.serialize_message``
-produces them); this module never imports rclpy or message classes. Message
+produces them); of rclpy it imports only the QoS policy enums (for the policy
+names), never message classes. Message
 definitions and type hashes come from the installed ``share/<pkg>/msg`` files.
 
 Crash safety: the writer closes the current chunk and flushes and fsyncs the file
@@ -41,6 +43,7 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
 
 __all__ = [
     'BagError',
@@ -78,16 +81,12 @@ _COMPRESSION = {
     'none': CompressionType.NONE,
 }
 
-# rmw_qos_*_policy_to_str values; the integer keys are the rmw enum values that
-# rosbag2 wrote before metadata version 9.
+# rmw_qos_*_policy_to_str names are rclpy's policy enum names in lower case; the
+# integer keys are the rmw enum values that rosbag2 wrote before metadata version 9.
 _QOS_POLICIES = {
-    'history': {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'},
-    'reliability': {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
-                    4: 'best_available'},
-    'durability': {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
-                   4: 'best_available'},
-    'liveliness': {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
-                   5: 'best_available'},
+    key: {policy.value: policy.name.lower() for policy in enum}
+    for key, enum in (('history', HistoryPolicy), ('reliability', ReliabilityPolicy),
+                      ('durability', DurabilityPolicy), ('liveliness', LivelinessPolicy))
 }
 _QOS_DURATIONS = ('deadline', 'lifespan', 'liveliness_lease_duration')
 
@@ -339,50 +338,11 @@ def _normalize_qos(profile):
     return result
 
 
-_PLAIN_SCALAR_RE = re.compile(r'^[A-Za-z_/][A-Za-z0-9_/.\-]*$')
-_YAML_RESERVED = frozenset({'true', 'false', 'yes', 'no', 'on', 'off', 'y', 'n', 'null'})
-
-
-def _yaml_scalar(value):
-    if value is None:
-        return '~'
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, int):
-        return str(value)
-    value = str(value)
-    if _PLAIN_SCALAR_RE.match(value) and value.lower() not in _YAML_RESERVED:
-        return value
-    # A JSON string literal is a valid YAML double-quoted scalar.
-    return json.dumps(value)
-
-
-def _yaml_lines(node, indent):
-    """Block-style YAML laid out as yaml-cpp (rosbag2's emitter) lays it out."""
-    pad = ' ' * indent
-    lines = []
-    if isinstance(node, dict):
-        for key, value in node.items():
-            if isinstance(value, (dict, list)) and value:
-                lines.append(f'{pad}{key}:')
-                lines.extend(_yaml_lines(value, indent + 2))
-            elif isinstance(value, (dict, list)):
-                lines.append(f'{pad}{key}: {"{}" if isinstance(value, dict) else "[]"}')
-            else:
-                lines.append(f'{pad}{key}: {_yaml_scalar(value)}')
-    else:
-        for item in node:
-            if isinstance(item, dict) and item:
-                sub = _yaml_lines(item, indent + 2)
-                sub[0] = f'{pad}- {sub[0][indent + 2:]}'
-                lines.extend(sub)
-            else:
-                lines.append(f'{pad}- {_yaml_scalar(item)}')
-    return lines
-
-
 def _dump_yaml(node):
-    return '\n'.join(_yaml_lines(node, 0))
+    """Block-style YAML of plain dicts, lists and scalars (rosbag2 reads any YAML)."""
+    # width=inf: never fold a long string (a run description) over lines.
+    return yaml.safe_dump(node, default_flow_style=False, sort_keys=False,
+                          allow_unicode=True, width=math.inf).rstrip('\n')
 
 
 def _qos_string(profiles):
@@ -745,8 +705,10 @@ class BagWriter:
     def close(self):
         """Finalize the MCAP file (summary, footer) and write ``metadata.yaml``.
 
-        Closing twice is a no-op. After a write error the file is closed without
-        a summary and :class:`BagError` is raised; :func:`repair_bag` recovers it.
+        Closing twice is a no-op. The file is closed whatever happens; if
+        finalizing fails (a write error before, or any exception while writing
+        the summary) :class:`BagError` is raised with the reason and
+        :func:`repair_bag` recovers the chunks already written.
 
         Raises
         ------
@@ -757,21 +719,24 @@ class BagWriter:
             if self._closed:
                 return
             self._closed = True
-            if self._failed is not None:
-                self._file.close()
-                raise BagError(f'bag {self._mcap_path} was not finalized after a write error '
-                               f'({self._failed}); recover it with repair_bag')
-            metadata = self._metadata()
             try:
-                self._writer.flush()
-                _add_rosbag2_record(self._writer, metadata)
-                self._writer.finish()
-                self._file.flush()
-                os.fsync(self._file.fileno())
+                if self._failed is not None:
+                    raise BagError(f'bag {self._mcap_path} was not finalized after a write '
+                                   f'error ({self._failed}); recover it with repair_bag')
+                metadata = self._metadata()
+                try:
+                    self._writer.flush()
+                    _add_rosbag2_record(self._writer, metadata)
+                    self._writer.finish()
+                    self._file.flush()
+                    os.fsync(self._file.fileno())
+                except Exception as error:  # noqa: BLE001 - any failure leaves it unfinalized
+                    first = (str(error).splitlines() or [''])[0]
+                    reason = type(error).__name__ + (f': {first}' if first else '')
+                    raise BagError(f'cannot finalize bag {self._mcap_path} ({reason}); '
+                                   'recover it with repair_bag') from error
+            finally:
                 self._file.close()
-            except OSError as error:
-                self._file.close()
-                raise BagError(f'cannot finalize bag {self._mcap_path}: {error}') from error
             _write_metadata_yaml(self._bag_dir, metadata)
 
     def __enter__(self):

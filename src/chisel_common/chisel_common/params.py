@@ -24,12 +24,17 @@ from pathlib import Path
 
 import yaml
 
+from .yaml_io import load_yaml
+
 __all__ = [
-    'NAMESPACE', 'ParamSpec', 'ParameterError', 'load_parameter_file',
-    'node_parameters', 'resolve_parameters',
+    'NAMESPACE', 'TIMING_MODES', 'ParamSpec', 'ParameterError', 'graph_parameters',
+    'load_parameter_file', 'node_parameters', 'resolve_parameters',
 ]
 
 NAMESPACE = '/chisel'
+
+#: Values of the ``timing_mode`` parameter every graph node has.
+TIMING_MODES = ('realtime', 'lockstep')
 
 
 class ParameterError(ValueError):
@@ -138,8 +143,40 @@ class ParamSpec:
         return value
 
 
+def graph_parameters(period_description, timing_description):
+    """Return the specs of ``control_period_s`` and ``timing_mode``, shared by every node.
+
+    The name, default, range and read-only flag are fixed here, once, because
+    the graph only works if every node agrees on them (``chisel sim`` checks the
+    period is the same for all); each node says in its own words what the
+    period and the two modes mean for it.
+
+    Parameters
+    ----------
+    period_description : str
+        What the period is for this node, with unit.
+    timing_description : str
+        What ``realtime`` and ``lockstep`` mean for this node.
+
+    Returns
+    -------
+    tuple of ParamSpec
+        ``(control_period_s, timing_mode)``.
+    """
+    return (
+        ParamSpec('control_period_s', 0.001, period_description, min=1e-5, max=0.1,
+                  read_only=True),
+        ParamSpec('timing_mode', 'realtime', timing_description, choices=TIMING_MODES,
+                  read_only=True),
+    )
+
+
 def load_parameter_file(path):
     """Read a ROS 2 parameter file into ``{node_key: {dotted_name: value}}``.
+
+    Values are typed as rcl's parameter-file parser types them
+    (:mod:`chisel_common.yaml_io`): ``1e-3`` is a double, ``010`` the integer 8,
+    a quoted value a string.
 
     Raises
     ------
@@ -152,11 +189,13 @@ def load_parameter_file(path):
     except OSError as exc:
         raise ParameterError(f'parameter file {path}: cannot read ({exc.strerror})') from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         line = getattr(getattr(exc, 'problem_mark', None), 'line', None)
         at = f' at line {line + 1}' if line is not None else ''
-        raise ParameterError(f'parameter file {path}: not valid YAML{at}') from None
+        problem = getattr(exc, 'problem', None)
+        why = f' ({problem})' if problem and problem.startswith('duplicate key') else ''
+        raise ParameterError(f'parameter file {path}: not valid YAML{at}{why}') from None
     if not isinstance(data, dict):
         raise ParameterError(f'parameter file {path}: expected a mapping of node names')
     result = {}
