@@ -23,22 +23,25 @@ is in the channel and schema records of the chunks already on disk.
 import dataclasses
 import functools
 import heapq
+import io
 import json
 import math
 import os
 import re
+import struct
 import sys
 import threading
 import time
+import zlib
 from pathlib import Path
 from typing import NamedTuple
 
 import mcap
 import yaml
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Message, MessageIndex, Metadata, Schema
+from mcap.records import (Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata,
+                          Schema)
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -834,24 +837,71 @@ class BagInfo:
     custom_data: dict = dataclasses.field(default_factory=dict)
 
 
+def _one_line(error):
+    """Return an exception's text on one line (YAML and mcap errors span several)."""
+    text = ' '.join(str(error).split())
+    return f'{type(error).__name__}: {text}' if text else type(error).__name__
+
+
+def _repair_hint(mcap_path):
+    return f'{mcap_path}: repair it with `chisel bag repair` (bag.repair_bag)'
+
+
+def _scalar_text(value, what, where):
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (bool, int, float)):
+        return str(value)
+    raise BagError(f'{where}: {what} must be a string, got {type(value).__name__}')
+
+
+def _custom_data(value, where):
+    """Return ``custom_data`` as a str -> str dict; raise BagError if it is no mapping."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise BagError(f'{where}: custom_data must be a mapping, got {type(value).__name__}')
+    return {_scalar_text(k, 'a custom_data key', where):
+            _scalar_text(v, 'a custom_data value', where) for k, v in value.items()}
+
+
 def _mcap_files(path):
-    """Return ``(bag_dir_or_None, [mcap paths], metadata dict or None)`` for a path."""
+    """Return ``(bag_dir_or_None, [mcap paths], metadata dict or None)`` for a path.
+
+    A ``metadata.yaml`` that is not YAML, not rosbag2's layout, names another
+    storage or no file, or names a file that is not there raises :class:`BagError`
+    naming it; without one, the directory's ``*.mcap`` files are the bag.
+    """
     path = Path(path)
     if path.is_file():
         return None, [path], None
     if not path.is_dir():
-        raise BagError(f'no bag at {path}')
+        raise BagError(f'no bag at {path}: no such file or directory')
     metadata_path = path / 'metadata.yaml'
     if metadata_path.is_file():
         try:
             metadata = yaml.safe_load(metadata_path.read_text(encoding='utf-8'))
-            metadata = metadata['rosbag2_bagfile_information']
-            files = [path / Path(p).name for p in metadata['relative_file_paths']]
-        except (OSError, yaml.YAMLError, KeyError, TypeError) as error:
-            raise BagError(f'cannot read bag metadata {metadata_path}: {error}') from error
+        except (OSError, ValueError, yaml.YAMLError) as error:
+            raise BagError(f'cannot read bag metadata {metadata_path}: {_one_line(error)}; '
+                           'delete it and run `chisel bag repair` to rewrite it') from None
+        metadata = metadata.get('rosbag2_bagfile_information') if isinstance(
+            metadata, dict) else None
+        names = metadata.get('relative_file_paths') if isinstance(metadata, dict) else None
+        if not isinstance(names, list) or not names or not all(
+                isinstance(n, str) and Path(n).name not in ('', '.', '..') for n in names):
+            raise BagError(f'{metadata_path} is not rosbag2 bag metadata (no '
+                           'rosbag2_bagfile_information.relative_file_paths list of file '
+                           'names); delete it and run `chisel bag repair` to rewrite it')
         if metadata.get('storage_identifier') != STORAGE_IDENTIFIER:
             raise BagError(f'bag {path} uses storage {metadata.get("storage_identifier")!r}; '
                            'only mcap is supported')
+        files = [path / Path(n).name for n in names]
+        missing = [f.name for f in files if not f.is_file()]
+        if missing:
+            raise BagError(f'{metadata_path} lists {", ".join(missing)}, which '
+                           f'{"is" if len(missing) == 1 else "are"} not in {path}')
+        metadata = dict(metadata, custom_data=_custom_data(
+            metadata.get('custom_data'), metadata_path))
         return path, files, metadata
     files = sorted(p for p in path.glob('*.mcap') if p.is_file())
     if not files:
@@ -859,22 +909,225 @@ def _mcap_files(path):
     return path, files, None
 
 
-def _open_finalized(stream, mcap_path):
-    """Return ``(reader, summary)`` of a finalized MCAP stream."""
-    try:
-        stream.seek(0)  # the seeking reader checks the magic where the stream is
-        reader = make_reader(stream)
-        summary = reader.get_summary()
-    except Exception as error:  # noqa: BLE001 - any parse failure here means unfinalized
-        raise BagError(f'{mcap_path} has no valid footer (writer killed?); '
-                       f'recover it with repair_bag: {error}') from error
+#: A chunk that claims more than this uncompressed is refused (a corrupt length must
+#: not make the reader allocate gigabytes); the writers here make 768 KiB chunks.
+MAX_CHUNK_BYTES = 256 * 1024 * 1024
+_MAGIC = b'\x89MCAP0\r\n'
+_FOOTER_BYTES = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start/offset start, CRC
+_OP_HEADER, _OP_FOOTER, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x01, 0x02, 0x06, 0x07
+_OP_ATTACHMENT = 0x09
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_METADATA, _OP_DATA_END = 0x03, 0x04, 0x05, 0x0C, 0x0F
+_CHUNK_FIXED = 8 + 8 + 8 + 4 + 4  # start, end, uncompressed size, CRC, compression length
+_COMPRESSIONS = ('', 'zstd', 'lz4')
+
+
+class _BoundedStream:
+    """A read-only file whose ``read(n)`` never asks for more than the file holds.
+
+    The mcap reader reads a record's length field and then ``read(length)``; on a
+    buffered file a corrupt length would allocate that many bytes up front.
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+        self._size = os.fstat(stream.fileno()).st_size
+        self.name = stream.name
+
+    @property
+    def size(self):
+        """int: The file's size when it was opened."""
+        return self._size
+
+    def fileno(self):
+        return self._stream.fileno()
+
+    def read(self, n=-1):
+        left = max(self._size - self._stream.tell(), 0)
+        return self._stream.read(left if n is None or n < 0 or n > left else n)
+
+    def seek(self, offset, whence=os.SEEK_SET):
+        return self._stream.seek(offset, whence)
+
+    def tell(self):
+        return self._stream.tell()
+
+    def seekable(self):
+        return True
+
+
+def _read_at(stream, offset, size):
+    stream.seek(offset)
+    data = stream.read(size)
+    if len(data) != size:
+        raise BagError(f'{stream.name}: record at offset {offset} runs past the end of the file')
+    return data
+
+
+def _check_footer(stream, mcap_path, size):
+    """Check magic, footer and summary CRC; return the summary start offset."""
+    if size == 0:
+        raise BagError(f'{mcap_path}: empty file (0 bytes), not an MCAP bag')
+    stream.seek(0)
+    if stream.read(len(_MAGIC)) != _MAGIC:
+        raise BagError(f'{mcap_path}: not an MCAP file (no MCAP magic at the start)')
+    if size < 2 * len(_MAGIC) + _FOOTER_BYTES:
+        raise BagError(f'{mcap_path}: truncated: {size} bytes is too short for an '
+                       f'MCAP file with a footer; {_repair_hint(mcap_path)}')
+    stream.seek(size - len(_MAGIC) - _FOOTER_BYTES)
+    tail = stream.read(_FOOTER_BYTES + len(_MAGIC))
+    opcode, length, summary_start, _offset_start, summary_crc = struct.unpack(
+        '<BQQQI', tail[:_FOOTER_BYTES])
+    if tail[_FOOTER_BYTES:] != _MAGIC or opcode != _OP_FOOTER or length != 20:
+        raise BagError(f'{mcap_path}: no footer at the end of the file (truncated, or the '
+                       f'writer was killed); {_repair_hint(mcap_path)}')
+    footer_start = size - len(_MAGIC) - _FOOTER_BYTES
+    if summary_start == 0:
+        raise BagError(f'{mcap_path}: the file has no summary section (no index); '
+                       f'{_repair_hint(mcap_path)}')
+    if not len(_MAGIC) < summary_start <= footer_start:
+        raise BagError(f'{mcap_path}: the footer points at offset {summary_start}, outside '
+                       f'the file; {_repair_hint(mcap_path)}')
+    if summary_crc:
+        stream.seek(summary_start)
+        crc = zlib.crc32(stream.read(size - len(_MAGIC) - 4 - summary_start))
+        if crc != summary_crc:
+            raise BagError(f'{mcap_path}: summary section fails its CRC check (the index '
+                           f'is corrupt); {_repair_hint(mcap_path)}')
+    return summary_start
+
+
+def _check_summary(summary, mcap_path, summary_start):
+    """Check that the summary's records point inside the data section and at each other."""
+    def bad(what):
+        return BagError(f'{mcap_path}: corrupt summary: {what}; {_repair_hint(mcap_path)}')
+
     if summary is None or summary.statistics is None:
-        raise BagError(f'{mcap_path} has no summary; recover it with repair_bag')
+        raise bad('no statistics record')
+    for channel_id, channel in summary.channels.items():
+        if channel.schema_id and channel.schema_id not in summary.schemas:
+            raise bad(f'channel {channel_id} ({channel.topic}) has no schema')
+    for channel_id in summary.statistics.channel_message_counts:
+        if channel_id not in summary.channels:
+            raise bad(f'statistics count messages of unknown channel {channel_id}')
+    for index in summary.chunk_indexes:
+        end = index.chunk_start_offset + index.chunk_length
+        if index.chunk_start_offset < len(_MAGIC) or end > summary_start:
+            raise bad(f'chunk at offset {index.chunk_start_offset} lies outside the data')
+        if index.uncompressed_size > MAX_CHUNK_BYTES:
+            raise bad(f'chunk at offset {index.chunk_start_offset} claims '
+                      f'{index.uncompressed_size} bytes uncompressed')
+        for channel_id, offset in index.message_index_offsets.items():
+            if channel_id not in summary.channels or not end <= offset < summary_start:
+                raise bad(f'message index of channel {channel_id} of the chunk at offset '
+                          f'{index.chunk_start_offset} is out of place')
+
+
+def _open_finalized(stream, mcap_path):
+    """Return ``(reader, summary)`` of a finalized, structurally sound MCAP stream.
+
+    Checks the magic, the footer, the summary CRC and that the summary's offsets
+    and ids are consistent; every failure is a one-line :class:`BagError` naming
+    the file and pointing at ``chisel bag repair``.
+    """
+    if not isinstance(stream, _BoundedStream):
+        stream = _BoundedStream(stream)
+    try:
+        summary_start = _check_footer(stream, mcap_path, stream.size)
+        stream.seek(0)  # the seeking reader checks the magic where the stream is
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+    except BagError:
+        raise
+    except Exception as error:  # noqa: BLE001 - the mcap reader raises many kinds
+        raise BagError(f'{mcap_path}: unreadable summary section ({_one_line(error)}); '
+                       f'{_repair_hint(mcap_path)}') from None
+    _check_summary(summary, mcap_path, summary_start)
     return reader, summary
+
+
+def _chunk_header(stream, index, mcap_path):
+    """Check that the chunk record at a chunk index's offset is the one it describes."""
+    head = _read_at(stream, index.chunk_start_offset, 9 + _CHUNK_FIXED)
+    opcode, length, _, _, usize, _, clen = struct.unpack('<BQQQQII', head)
+    ok = opcode == _OP_CHUNK and length + 9 == index.chunk_length and usize == (
+        index.uncompressed_size) and clen == len(index.compression.encode())
+    if ok:
+        rest = _read_at(stream, index.chunk_start_offset + len(head), clen + 8)
+        ok = rest[:clen] == index.compression.encode() and struct.unpack(
+            '<Q', rest[clen:])[0] == index.compressed_size
+    if not ok:
+        raise BagError(f'{mcap_path}: the chunk at offset {index.chunk_start_offset} does '
+                       f'not match its index entry (corrupt); {_repair_hint(mcap_path)}')
+
+
+def _chunk_payload(chunk, where):
+    """Decompress a chunk within its declared size and check its CRC; return the bytes."""
+    if chunk.compression not in _COMPRESSIONS:
+        raise BagError(f'{where}: unknown chunk compression {chunk.compression!r}')
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise BagError(f'{where}: chunk claims {chunk.uncompressed_size} bytes uncompressed')
+    try:
+        if chunk.compression == 'zstd':
+            import zstandard
+            data = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size)
+        elif chunk.compression == 'lz4':
+            import lz4.frame
+            data = lz4.frame.LZ4FrameDecompressor().decompress(
+                chunk.data, max_length=chunk.uncompressed_size)
+        else:
+            data = chunk.data
+    except Exception as error:  # noqa: BLE001 - zstd and lz4 raise their own types
+        raise BagError(f'{where}: chunk does not decompress ({_one_line(error)})') from None
+    if len(data) != chunk.uncompressed_size:
+        raise BagError(f'{where}: chunk holds {len(data)} bytes, its header says '
+                       f'{chunk.uncompressed_size}')
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise BagError(f'{where}: chunk fails its CRC check (data corrupt)')
+    return data
+
+
+def _verify_chunks(stream, summary, mcap_path, ranges):
+    """Read every chunk: decompress, check the CRC, count and time messages per channel.
+
+    ``ranges`` is what :func:`_channel_time_ranges` read from the message indexes;
+    the chunks' own messages must give the same first and last times.
+    """
+    counts, times = {}, {}
+    for index in summary.chunk_indexes:
+        _chunk_header(stream, index, mcap_path)
+        where = f'{mcap_path}: chunk at offset {index.chunk_start_offset}'
+        try:
+            stream.seek(index.chunk_start_offset + 9)
+            chunk = Chunk.read(ReadDataStream(stream))
+            payload = _chunk_payload(chunk, where)
+            records = breakup_chunk(dataclasses.replace(chunk, compression='', data=payload))
+        except BagError as error:
+            raise BagError(f'{error}; {_repair_hint(mcap_path)}') from None
+        except Exception as error:  # noqa: BLE001 - a corrupt chunk fails in many ways
+            raise BagError(f'{where}: unreadable records ({_one_line(error)}); '
+                           f'{_repair_hint(mcap_path)}') from None
+        for record in records:
+            if isinstance(record, Message):
+                channel_id, log_time = record.channel_id, record.log_time
+                counts[channel_id] = counts.get(channel_id, 0) + 1
+                first, last = times.get(channel_id, (log_time, log_time))
+                times[channel_id] = (min(first, log_time), max(last, log_time))
+    expected = {k: v for k, v in summary.statistics.channel_message_counts.items() if v}
+    if ranges and times != ranges:
+        raise BagError(f'{mcap_path}: the message indexes disagree with the chunks on '
+                       f'message times; {_repair_hint(mcap_path)}')
+    if counts != expected or sum(counts.values()) != summary.statistics.message_count:
+        raise BagError(f'{mcap_path}: the chunks hold {sum(counts.values())} messages, the '
+                       f'statistics say {summary.statistics.message_count}; '
+                       f'{_repair_hint(mcap_path)}')
 
 
 def read_messages(path, topics=None):
     """Iterate over the messages of a bag in log-time order.
+
+    Every chunk read is checked against its index entry and its CRC; a bag that
+    fails any check raises :class:`BagError` when the damaged part is reached.
 
     Parameters
     ----------
@@ -891,7 +1144,7 @@ def read_messages(path, topics=None):
     Raises
     ------
     BagError
-        If the bag is missing or not finalized (use :func:`repair_bag`).
+        If the bag is missing, corrupt or not finalized (use :func:`repair_bag`).
     """
     if isinstance(topics, str):
         topics = [topics]
@@ -904,9 +1157,19 @@ def read_messages(path, topics=None):
         except OSError as error:
             raise BagError(f'cannot open {mcap_path}: {error}') from error
         with stream:
-            reader, _ = _open_finalized(stream, mcap_path)
-            for schema, channel, message in reader.iter_messages(
-                    topics=topics, log_time_order=True):
+            stream = _BoundedStream(stream)
+            reader, summary = _open_finalized(stream, mcap_path)
+            for index in summary.chunk_indexes:
+                _chunk_header(stream, index, mcap_path)
+            messages = reader.iter_messages(topics=topics, log_time_order=True)
+            while True:
+                try:
+                    schema, channel, message = next(messages)
+                except StopIteration:
+                    return
+                except Exception as error:  # noqa: BLE001 - CRC, zstd, struct, KeyError...
+                    raise BagError(f'{mcap_path}: corrupt chunk data ({_one_line(error)}); '
+                                   f'{_repair_hint(mcap_path)}') from None
                 yield BagMessage(channel.topic, schema.name if schema else '',
                                  message.data, message.log_time, message.publish_time)
 
@@ -916,21 +1179,48 @@ def read_messages(path, topics=None):
         yield from heapq.merge(*(one_file(f) for f in files), key=lambda m: m.log_time_ns)
 
 
-def _channel_time_ranges(stream, summary):
-    """Return ``{channel_id: (first_ns, last_ns)}`` from the message index records."""
-    ranges = {}
+def _channel_time_ranges(stream, summary, mcap_path='MCAP file'):
+    """Return ``{channel_id: (first_ns, last_ns)}`` from the message index records.
+
+    Each chunk index names where its message index records are (MCAP spec:
+    ``message_index_offsets``, the offset of the record's opcode); they are read
+    with the mcap library's record reader, which checks the opcode. An index that
+    is not a message index of that channel, has times outside its chunk's time
+    range, or counts other than the statistics raises :class:`BagError`.
+    """
+    ranges, counts = {}, {}
     for chunk_index in summary.chunk_indexes:
         for channel_id, offset in chunk_index.message_index_offsets.items():
-            stream.seek(offset + 1 + 8)  # skip opcode and record length
-            index = MessageIndex.read(ReadDataStream(stream))
-            if not index.records:
+            try:
+                # One read of the whole record, parsed from memory by the library's
+                # record reader (as fast as the old direct MessageIndex.read).
+                opcode, length = struct.unpack('<BQ', _read_at(stream, offset, 9))
+                if opcode != _OP_MESSAGE_INDEX or length > stream.size - offset:
+                    raise BagError('not a message index record')
+                record = _read_at(stream, offset, 9 + length)
+                index = next(StreamReader(io.BytesIO(record), skip_magic=True).records)
+            except Exception as error:  # noqa: BLE001 - a corrupt record fails in many ways
+                raise BagError(f'{mcap_path}: unreadable message index at offset {offset} '
+                               f'({_one_line(error)}); {_repair_hint(mcap_path)}') from None
+            times = [t for t, _ in index.records] if isinstance(index, MessageIndex) else []
+            if not isinstance(index, MessageIndex) or index.channel_id != channel_id or any(
+                    not chunk_index.message_start_time <= t <= chunk_index.message_end_time
+                    for t in times):
+                raise BagError(f'{mcap_path}: corrupt message index at offset {offset}; '
+                               f'{_repair_hint(mcap_path)}')
+            counts[channel_id] = counts.get(channel_id, 0) + len(times)
+            if not times:
                 continue
-            times = [t for t, _ in index.records]
             first, last = min(times), max(times)
             if channel_id in ranges:
                 first = min(first, ranges[channel_id][0])
                 last = max(last, ranges[channel_id][1])
             ranges[channel_id] = (first, last)
+    if all(c.message_index_offsets for c in summary.chunk_indexes) and counts != {
+            k: v for k, v in summary.statistics.channel_message_counts.items()
+            if v or k in counts}:
+        raise BagError(f'{mcap_path}: the message indexes count other messages than the '
+                       f'statistics; {_repair_hint(mcap_path)}')
     return ranges
 
 
@@ -940,19 +1230,25 @@ def _rosbag2_record(reader):
             if record.name == 'rosbag2':
                 meta = yaml.safe_load(record.metadata.get('serialized_metadata', '')) or {}
                 meta.setdefault('ros_distro', record.metadata.get('ROS_DISTRO'))
-                return meta
-    except (McapError, yaml.YAMLError, ValueError, AttributeError):
-        pass  # a foreign or damaged record only costs the distro/version fields
+                return meta if isinstance(meta, dict) else None
+    except Exception:  # noqa: BLE001 - a foreign or damaged record only costs
+        pass  # the distro, version and custom data fields
     return None
 
 
-def bag_info(path):
+def bag_info(path, *, verify=False):
     """Collect the facts of a finalized bag.
+
+    The summary, chunk index and message index records it reads are checked (CRC
+    of the summary section, offsets, ids, counts); with ``verify`` every chunk is
+    also read, decompressed and checked against its CRC and the statistics.
 
     Parameters
     ----------
     path : str or os.PathLike
         A bag directory or a single ``.mcap`` file.
+    verify : bool, optional
+        Also check every chunk (reads the whole bag; what ``chisel info`` does).
 
     Returns
     -------
@@ -962,7 +1258,7 @@ def bag_info(path):
     Raises
     ------
     BagError
-        If the bag is missing or not finalized.
+        If the bag is missing, corrupt or not finalized.
     """
     bag_dir, files, metadata = _mcap_files(path)
     topics = {}
@@ -975,12 +1271,18 @@ def bag_info(path):
         except OSError as error:
             raise BagError(f'cannot open {mcap_path}: {error}') from error
         with stream:
+            stream = _BoundedStream(stream)
             reader, summary = _open_finalized(stream, mcap_path)
             stats = summary.statistics
             if metadata is None:
                 # A bare .mcap file: the rosbag2 record carries what metadata.yaml would.
                 metadata = _rosbag2_record(reader)
-            ranges = _channel_time_ranges(stream, summary)
+                if metadata is not None:
+                    metadata['custom_data'] = _custom_data(
+                        metadata.get('custom_data'), f'{mcap_path} (rosbag2 record)')
+            ranges = _channel_time_ranges(stream, summary, mcap_path)
+            if verify:
+                _verify_chunks(stream, summary, mcap_path, ranges)
         compressions.update(c.compression or 'none' for c in summary.chunk_indexes)
         total += stats.message_count
         if stats.message_count:
@@ -1023,8 +1325,8 @@ def bag_info(path):
         files=tuple(f.name for f in files),
         size_bytes=sum(f.stat().st_size for f in files),
         storage_identifier=STORAGE_IDENTIFIER,
-        metadata_version=metadata.get('version') if metadata else None,
-        ros_distro=metadata.get('ros_distro') if metadata else None,
+        metadata_version=_int_or_none((metadata or {}).get('version')),
+        ros_distro=_str_or_none((metadata or {}).get('ros_distro')),
         chunk_compression=tuple(sorted(compressions)),
         message_count=total,
         start_ns=start_ns,
@@ -1033,6 +1335,14 @@ def bag_info(path):
         topics=tuple(infos),
         custom_data=dict((metadata or {}).get('custom_data') or {}),
     )
+
+
+def _int_or_none(value):
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
+def _str_or_none(value):
+    return value if isinstance(value, str) else None
 
 
 def _format_size(size):
@@ -1045,8 +1355,11 @@ def _format_size(size):
 
 def _format_time(ns):
     sec, nsec = divmod(ns, 1_000_000_000)
-    return f'{time.strftime("%b %e %Y %H:%M:%S", time.localtime(sec))}.{nsec:09d} ' \
-           f'({sec}.{nsec:09d})'
+    try:
+        date = time.strftime('%b %e %Y %H:%M:%S', time.localtime(sec))
+    except (OverflowError, OSError, ValueError):  # a time past what the C library handles
+        date = 'out of range'
+    return f'{date}.{nsec:09d} ({sec}.{nsec:09d})'
 
 
 def format_info(info):
@@ -1092,8 +1405,9 @@ def format_info(info):
 class RepairResult:
     """Outcome of :func:`repair_bag`.
 
-    ``original_paths`` lists where unfinalized files were kept (``.mcap.orig``);
-    ``discarded_bytes`` is the torn tail (incomplete chunk) that could not be used.
+    ``original_paths`` lists where rewritten files were kept (``.mcap.orig``);
+    ``discarded_bytes`` counts the data-section bytes that could not be used (a torn
+    tail, a damaged chunk and what could not be resynchronized).
     """
 
     bag_dir: str
@@ -1105,19 +1419,22 @@ class RepairResult:
 
 
 def _finalized_stats(mcap_path):
-    """Return stats, topics and custom data of a finalized file, or ``None`` if unfinalized."""
+    """Return stats, topics and custom data of a sound finalized file, else ``None``.
+
+    Sound means everything :func:`bag_info` with ``verify`` checks: footer,
+    summary CRC, indexes, and every chunk's CRC and message count.
+    """
     try:
-        with open(mcap_path, 'rb') as stream:
-            reader = make_reader(stream)
-            summary = reader.get_summary()
+        with open(mcap_path, 'rb') as raw:
+            stream = _BoundedStream(raw)
+            reader, summary = _open_finalized(stream, mcap_path)
+            ranges = _channel_time_ranges(stream, summary, mcap_path)
+            _verify_chunks(stream, summary, mcap_path, ranges)
             custom_data = {}
-            if summary is not None and summary.statistics is not None:
-                for record in reader.iter_metadata():
-                    if record.name == CUSTOM_DATA_RECORD:
-                        custom_data = dict(record.metadata)
-    except Exception:  # noqa: BLE001 - a torn tail can fail to parse in any way
-        return None
-    if summary is None or summary.statistics is None:
+            for record in reader.iter_metadata():
+                if record.name == CUSTOM_DATA_RECORD:
+                    custom_data = dict(record.metadata)
+    except Exception:  # noqa: BLE001 - any failure means: rebuild it from its chunks
         return None
     stats = summary.statistics
     topics = []
@@ -1142,80 +1459,142 @@ def _channel_topic(channel, schema, count):
                        channel.message_encoding, count)
 
 
+_RECORD_TYPES = {_OP_HEADER: Header, _OP_CHUNK: Chunk, _OP_SCHEMA: Schema,
+                 _OP_CHANNEL: Channel, _OP_MESSAGE: Message, _OP_MESSAGE_INDEX: MessageIndex,
+                 _OP_METADATA: Metadata, _OP_ATTACHMENT: Attachment}
+
+
+def _parse_record(opcode, body):
+    """Parse one data-section record body with the mcap library.
+
+    The body must be exactly one record of a kind the data section holds, so that
+    a walk thrown off by a corrupt length does not take garbage for records.
+    """
+    kind = _RECORD_TYPES.get(opcode)
+    if kind is None:
+        raise ValueError(f'opcode {opcode:#04x} does not belong in a data section')
+    stream = ReadDataStream(io.BytesIO(body))
+    record = kind.read(stream, len(body)) if kind is Message else kind.read(stream)
+    if stream.count != len(body):
+        raise ValueError(f'{kind.__name__} record is {len(body)} bytes, its fields '
+                         f'{stream.count}')
+    return record
+
+
+def _chunk_candidate(data, pos, end):
+    """Return the chunk record length at ``pos`` if its header is self-consistent."""
+    if pos + 9 + _CHUNK_FIXED > end:
+        return None
+    _, length, _, _, usize, _, clen = struct.unpack_from('<BQQQQII', data, pos)
+    if clen > 4 or pos + 9 + _CHUNK_FIXED + clen + 8 > end or usize > MAX_CHUNK_BYTES:
+        return None
+    head = pos + 9 + _CHUNK_FIXED
+    if bytes(data[head:head + clen]).decode('ascii', 'replace') not in _COMPRESSIONS:
+        return None
+    (dlen,) = struct.unpack_from('<Q', data, head + clen)
+    if length != _CHUNK_FIXED + clen + 8 + dlen or pos + 9 + length > end:
+        return None
+    return length
+
+
+def _scan_records(data, path):
+    """Return ``(records, data_end)``: the usable records of an MCAP file's data section.
+
+    ``records`` holds ``(start, end, record)``, a chunk as ``(chunk, payload)``.
+    Records are walked from the header; each must parse to exactly its length, a
+    chunk must decompress within its declared size and pass its CRC. At the first
+    record that fails (a torn tail, a corrupt length or bit), the walk
+    resynchronizes on the next position holding a self-consistent, CRC-valid chunk.
+    The walk ends at the data end or footer record (``data_end`` is where it
+    starts) or at the end of the file. Every step moves forward, so it ends.
+    """
+    end = len(data)
+    pos = len(_MAGIC)
+    records = []
+    synced = True
+    while pos < end:
+        if synced and pos + 9 <= end:
+            opcode, length = struct.unpack_from('<BQ', data, pos)
+            if opcode in (_OP_DATA_END, _OP_FOOTER):
+                return records, pos
+            if length <= end - pos - 9 and (records or opcode == _OP_HEADER):
+                try:
+                    record = _parse_record(opcode, data[pos + 9:pos + 9 + length])
+                    if isinstance(record, Chunk):
+                        record = (record, _chunk_payload(record, path))
+                    records.append((pos, pos + 9 + length, record))
+                    pos += 9 + length
+                    continue
+                except Exception:  # noqa: BLE001 - not a whole record: resynchronize
+                    pass
+            synced = False
+        pos = data.find(bytes([_OP_CHUNK]), pos + 1)
+        if pos < 0:
+            break
+        length = _chunk_candidate(data, pos, end)
+        if length is None:
+            continue
+        try:
+            chunk = _parse_record(_OP_CHUNK, data[pos + 9:pos + 9 + length])
+            if not chunk.uncompressed_crc:
+                continue  # without a CRC a chunk found by scanning is not to be trusted
+            record = (chunk, _chunk_payload(chunk, path))
+        except Exception:  # noqa: BLE001 - not a chunk after all
+            continue
+        records.append((pos, pos + 9 + length, record))
+        pos += 9 + length
+        synced = True
+    return records, end
+
+
+def _summary_records(path):
+    """Return ``(schemas, channels)`` of a file's summary if its footer and CRC are sound."""
+    try:
+        with open(path, 'rb') as raw:
+            _, summary = _open_finalized(_BoundedStream(raw), path)
+        return dict(summary.schemas), dict(summary.channels)
+    except Exception:  # noqa: BLE001 - no usable summary: channels come from the chunks
+        return {}, {}
+
+
 def _recover_file(mcap_path, keep_original):
-    """Rewrite an unfinalized MCAP file from its complete chunks.
+    """Rewrite an unfinalized or damaged MCAP file from its usable records.
 
     Returns ``(entry, topics, discarded_bytes, custom_data, original_path)``.
     """
+    import mmap
+
     temp_path = mcap_path.with_name(mcap_path.name + '.repair-tmp')
     original_path = mcap_path.with_name(mcap_path.name + '.orig')
     if keep_original and original_path.exists():
         raise BagError(f'{original_path} exists; move it away before repairing again')
-    schemas, channels, topics = {}, {}, {}
-    new_schema_ids, new_channel_ids, counts = {}, {}, {}
-    start_ns = end_ns = None
-    total = 0
-    good_end = 0
-    custom_data = {}
     try:
         source = open(mcap_path, 'rb')
+    except OSError as error:
+        raise BagError(f'cannot repair {mcap_path}: {error}') from error
+    with source:
+        size = os.fstat(source.fileno()).st_size
+        if size < len(_MAGIC) or source.read(len(_MAGIC)) != _MAGIC:
+            raise BagError(f'{mcap_path}: not an MCAP file (no MCAP magic at the start); '
+                           'nothing to recover')
+        data = mmap.mmap(source.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
+            summary_schemas, summary_channels = _summary_records(mcap_path)
+            records, data_end = _scan_records(data, mcap_path)
+        finally:
+            data.close()
+    if not records:
+        raise BagError(f'{mcap_path}: no readable MCAP record after the magic; '
+                       'nothing to recover')
+    used = sum(stop - start for start, stop, _ in records)
+    try:
         target = open(temp_path, 'wb')
     except OSError as error:
         raise BagError(f'cannot repair {mcap_path}: {error}') from error
-    with source, target:
-        size = os.fstat(source.fileno()).st_size
-        reader = StreamReader(source, emit_chunks=True, validate_crcs=True)
-        writer = None
+    with target:
         try:
-            for record in reader.records:
-                if writer is None:
-                    profile = getattr(record, 'profile', MCAP_PROFILE) or MCAP_PROFILE
-                    writer = Writer(target, chunk_size=DEFAULT_CHUNK_SIZE,
-                                    compression=CompressionType.ZSTD, enable_crcs=True)
-                    writer.start(profile=profile, library=f'{LIBRARY} (repaired)')
-                inner = breakup_chunk(record, validate_crc=True) if isinstance(
-                    record, Chunk) else [record]
-                for item in inner:
-                    if isinstance(item, Schema) and item.id not in new_schema_ids:
-                        schemas[item.id] = item
-                        new_schema_ids[item.id] = writer.register_schema(
-                            item.name, item.encoding, item.data)
-                    elif isinstance(item, Channel) and item.id not in new_channel_ids:
-                        channels[item.id] = item
-                        new_channel_ids[item.id] = writer.register_channel(
-                            item.topic, item.message_encoding,
-                            new_schema_ids.get(item.schema_id, 0), dict(item.metadata))
-                        counts[item.id] = 0
-                    elif isinstance(item, Metadata) and item.name == CUSTOM_DATA_RECORD:
-                        custom_data = dict(item.metadata)
-                        writer.add_metadata(item.name, custom_data)
-                    elif isinstance(item, Message) and item.channel_id in new_channel_ids:
-                        writer.add_message(new_channel_ids[item.channel_id], item.log_time,
-                                           item.data, item.publish_time, item.sequence)
-                        counts[item.channel_id] += 1
-                        total += 1
-                        start_ns = item.log_time if start_ns is None else min(
-                            start_ns, item.log_time)
-                        end_ns = item.log_time if end_ns is None else max(end_ns, item.log_time)
-                # Only now is the record known to be whole (chunk CRC checked).
-                good_end = source.tell()
-        except OSError as error:
-            temp_path.unlink(missing_ok=True)
-            raise BagError(f'cannot repair {mcap_path}: {error}') from error
-        except Exception:  # noqa: BLE001 - whatever fails to parse is the torn tail
-            pass
-        if writer is None:
-            temp_path.unlink(missing_ok=True)
-            raise BagError(f'{mcap_path} has no readable MCAP header; nothing to recover')
-        for channel_id, channel in channels.items():
-            topics[channel_id] = _channel_topic(
-                channel, schemas.get(channel.schema_id), counts[channel_id])
-        entry = (mcap_path.name, start_ns or 0, end_ns or 0, total)
-        metadata = _bag_metadata([entry], list(topics.values()), custom_data)
-        try:
-            writer.flush()
-            _add_rosbag2_record(writer, metadata)
-            writer.finish()
+            result = _rewrite(mcap_path.name, records, target, summary_schemas,
+                              summary_channels)
             target.flush()
             os.fsync(target.fileno())
         except OSError as error:
@@ -1233,20 +1612,101 @@ def _recover_file(mcap_path, keep_original):
         _fsync_dir(mcap_path.parent)
     except OSError as error:
         raise BagError(f'cannot replace {mcap_path} by its repaired copy: {error}') from error
-    return entry, list(topics.values()), size - good_end, custom_data, (
+    topics, counts, custom_data, start_ns, end_ns, total = result
+    entry = (mcap_path.name, start_ns or 0, end_ns or 0, total)
+    discarded = data_end - len(_MAGIC) - used
+    return entry, topics, discarded, custom_data, (
         str(original_path) if keep_original else None)
+
+
+def _rewrite(name, records, target, summary_schemas, summary_channels):
+    """Write the recovered records as a new finalized MCAP file; return its facts."""
+    writer = Writer(target, chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.ZSTD,
+                    enable_crcs=True)
+    writer.start(profile=MCAP_PROFILE, library=f'{LIBRARY} (repaired)')
+    schemas, channels, schema_ids, channel_ids, counts = {}, {}, {}, {}, {}
+    custom_data = {}
+    start_ns = end_ns = None
+    total = 0
+
+    def add_schema(item):
+        if item.id not in schema_ids:
+            schemas[item.id] = item
+            schema_ids[item.id] = writer.register_schema(item.name, item.encoding, item.data)
+
+    def add_channel(item):
+        if item.id not in channel_ids:
+            if item.schema_id and item.schema_id not in schema_ids:
+                if item.schema_id not in summary_schemas:
+                    return  # its schema is lost with a damaged chunk
+                add_schema(summary_schemas[item.schema_id])
+            channels[item.id] = item
+            channel_ids[item.id] = writer.register_channel(
+                item.topic, item.message_encoding, schema_ids.get(item.schema_id, 0),
+                dict(item.metadata))
+            counts[item.id] = 0
+
+    for _, _, record in records:
+        if isinstance(record, tuple):  # a chunk and its checked payload
+            chunk, payload = record
+            try:
+                inner = breakup_chunk(dataclasses.replace(chunk, compression='', data=payload))
+            except Exception:  # noqa: BLE001 - a CRC-less chunk can still be garbage
+                continue
+        else:
+            inner = [record]
+        for item in inner:
+            if isinstance(item, Schema):
+                add_schema(item)
+            elif isinstance(item, Channel):
+                add_channel(item)
+            elif isinstance(item, Metadata) and item.name == CUSTOM_DATA_RECORD:
+                custom_data = dict(item.metadata)
+                writer.add_metadata(item.name, custom_data)
+            elif isinstance(item, Message):
+                if item.channel_id not in channel_ids and item.channel_id in summary_channels:
+                    add_channel(summary_channels[item.channel_id])
+                if item.channel_id not in channel_ids:
+                    continue  # its channel record was in a damaged chunk
+                writer.add_message(channel_ids[item.channel_id], item.log_time, item.data,
+                                   item.publish_time, item.sequence)
+                counts[item.channel_id] += 1
+                total += 1
+                start_ns = item.log_time if start_ns is None else min(start_ns, item.log_time)
+                end_ns = item.log_time if end_ns is None else max(end_ns, item.log_time)
+    topics = [_channel_topic(channel, schemas.get(channel.schema_id), counts[channel_id])
+              for channel_id, channel in channels.items()]
+    metadata = _bag_metadata([(name, start_ns or 0, end_ns or 0, total)], topics, custom_data)
+    writer.flush()
+    _add_rosbag2_record(writer, metadata)
+    writer.finish()
+    return topics, counts, custom_data, start_ns, end_ns, total
+
+
+def _metadata_matches(bag_dir, mcap_paths):
+    """Tell whether ``metadata.yaml`` is readable and lists the directory's files."""
+    try:
+        _, files, metadata = _mcap_files(bag_dir)
+    except BagError:
+        return False
+    return metadata is not None and sorted(files) == mcap_paths
 
 
 def repair_bag(bag_dir, *, keep_original=True):
     """Finalize a bag whose writer died (SIGKILL, power loss).
 
-    Every ``.mcap`` file of the directory without a valid summary is read from
-    the start with the streaming reader; every complete, CRC-valid chunk is
+    Every ``.mcap`` file of the directory that fails a check of
+    ``bag_info(verify=True)`` (no footer, summary CRC, indexes, a chunk's CRC) is
+    walked record by record from the start; every complete, CRC-valid chunk is
     copied into a new file that gets chunk indexes, a summary, a footer and the
-    ``rosbag2`` metadata record. The torn tail is dropped. The new file replaces
-    the old one by an atomic rename; the old one is kept as ``<file>.mcap.orig``
-    unless ``keep_original`` is false. Finally ``metadata.yaml`` is (re)written
-    from what the files hold. A bag that is already complete is left alone.
+    ``rosbag2`` metadata record. A torn tail or a damaged chunk is dropped; after
+    damage the walk resumes at the next CRC-valid chunk. Messages whose channel
+    record was only in a dropped chunk are kept if the file's summary (when
+    sound) still names the channel, else dropped. The new file replaces the old
+    one by an atomic rename; the old one is kept as ``<file>.mcap.orig`` unless
+    ``keep_original`` is false. Finally ``metadata.yaml`` is (re)written from what
+    the files hold when a file was rewritten or it is missing, unreadable or
+    lists other files. A bag that is already sound is left alone.
 
     Parameters
     ----------
@@ -1268,13 +1728,18 @@ def repair_bag(bag_dir, *, keep_original=True):
         If a file cannot be read, written or replaced.
     """
     bag_dir = Path(bag_dir)
+    if bag_dir.is_file():
+        raise ValueError(f'{bag_dir} is a file; repair works on the bag directory holding it')
     if not bag_dir.is_dir():
         raise ValueError(f'bag directory {bag_dir} does not exist')
     mcap_paths = sorted(p for p in bag_dir.glob('*.mcap') if p.is_file())
     if not mcap_paths:
         raise ValueError(f'no .mcap file in bag directory {bag_dir}')
     entries, all_topics, originals = [], {}, []
-    custom_data = {}
+    try:  # the run facts of a readable metadata.yaml, unless the files have their own
+        custom_data = dict(_mcap_files(bag_dir)[2]['custom_data'])
+    except (BagError, TypeError, KeyError):
+        custom_data = {}
     discarded = 0
     rewritten = False
     for mcap_path in mcap_paths:
@@ -1294,7 +1759,7 @@ def repair_bag(bag_dir, *, keep_original=True):
                 all_topics[topic.name].message_count += topic.message_count
             else:
                 all_topics[topic.name] = topic
-    if rewritten or not (bag_dir / 'metadata.yaml').is_file():
+    if rewritten or not _metadata_matches(bag_dir, mcap_paths):
         _write_metadata_yaml(bag_dir, _bag_metadata(entries, list(all_topics.values()),
                                                     custom_data))
     return RepairResult(
