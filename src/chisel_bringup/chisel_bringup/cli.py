@@ -47,7 +47,12 @@ def _operator_force(args, config, scenario):
     if getattr(args, 'force_bag', None):
         from chisel_common.topics import WRENCH
         from chisel_force_sensor.recorded import read_bag_wrenches
+
+        from .bag import bag_info
         try:
+            # The bag checks first (footer, indexes, every chunk's CRC): the reader
+            # of the force sensor node trusts what it reads.
+            bag_info(args.force_bag, verify=True)
             return read_bag_wrenches(args.force_bag, WRENCH)
         except (OSError, ValueError) as exc:
             raise UserError(f'--force-bag: {exc}') from None
@@ -90,7 +95,7 @@ def cmd_analyze(args):
         try:
             results.append(analyze(read_run(path)))
             timings.append(loop_timing(path))
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, _cdr_error()) as exc:
             raise UserError(f'{path}: {exc}') from None
     if args.json:
         from .analysis import compare
@@ -110,11 +115,17 @@ def cmd_analyze(args):
     return 0
 
 
+def _cdr_error():
+    """Return the exception ``deserialize_message`` raises for bytes not of the type."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    return rclpy_implementation.RMWError
+
+
 def cmd_info(args):
-    """Summary of a bag like ``ros2 bag info``."""
+    """Summary of a bag like ``ros2 bag info``; checks every chunk too."""
     from .bag import bag_info, format_info
     try:
-        print(format_info(bag_info(args.bag)))
+        print(format_info(bag_info(args.bag, verify=True)))
     except (OSError, ValueError) as exc:
         raise UserError(f'{args.bag}: {exc}') from None
     return 0
@@ -267,7 +278,8 @@ def main(argv=None):
     try:
         return args.func(args)
     except UserError as exc:
-        print(f'chisel {args.command}: error: {exc}', file=sys.stderr)
+        # One line, whatever the message quotes (YAML and mcap errors span several).
+        print(f'chisel {args.command}: error: {" ".join(str(exc).split())}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

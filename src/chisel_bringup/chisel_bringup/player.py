@@ -146,7 +146,7 @@ def play(bag_path, options=None, *, should_stop=lambda: False):
     from chisel_common.messages import message_class
 
     options = options or PlayOptions()
-    info = bag_info(bag_path)
+    info = bag_info(bag_path, verify=True)  # a damaged bag is refused before publishing
     by_name = {t.name: t for t in info.topics}
     selected = tuple(options.topics) if options.topics else tuple(by_name)
     unknown = [t for t in selected if t not in by_name]

@@ -107,7 +107,7 @@ def read_run(bag_path):
     Raises
     ------
     ValueError
-        If a signal topic is missing from the bag.
+        If a signal topic is missing from the bag or a message does not decode.
     """
     from rclpy.serialization import deserialize_message
     from geometry_msgs.msg import WrenchStamped
@@ -124,7 +124,12 @@ def read_run(bag_path):
     by_topic = {t: {} for t in topics.GRAPH_TOPICS}
     for rec in read_messages(bag_path, topics=topics.GRAPH_TOPICS):
         cls = WrenchStamped if rec.topic == topics.WRENCH else JointState
-        msg = deserialize_message(rec.data, cls)
+        try:
+            msg = deserialize_message(rec.data, cls)
+        except RuntimeError:  # rclpy's RMWError: the CDR bytes are not a cls
+            raise ValueError(f'{bag_path}: the message on {rec.topic} logged at'
+                             f' {rec.log_time_ns} ns is not a valid {rec.type_name}'
+                             ' (CDR decoding failed)') from None
         by_topic[rec.topic][ns_from_stamp(msg.header.stamp)] = msg
     # The model publishes wrench-stamped outputs for every sample it takes;
     # the command and the drive state are joined "as of" t_k (see above).

@@ -43,7 +43,7 @@ def read_bag_wrenches(bag_path, topic):
     for file in files:
         try:
             with open(file, 'rb') as stream:
-                reader = make_reader(stream)
+                reader = make_reader(stream, validate_crcs=True)
                 for _, _, message in reader.iter_messages(topics=[topic], log_time_order=True):
                     msg = deserialize_message(message.data, WrenchStamped)
                     rows.setdefault(ns_from_stamp(msg.header.stamp), wrench_values(msg))
