@@ -844,7 +844,8 @@ def _one_line(error):
 
 
 def _repair_hint(mcap_path):
-    return f'{mcap_path}: repair it with `chisel bag repair` (bag.repair_bag)'
+    """Return the advice that ends every damaged-file error (the path leads the message)."""
+    return 'repair the bag with `chisel bag repair` (repair_bag)'
 
 
 def _scalar_text(value, what, where):
