@@ -109,7 +109,7 @@ def read_run(bag_path):
     Raises
     ------
     ValueError
-        If a signal topic is missing from the bag.
+        If a signal topic is missing from the bag or a message does not decode.
     """
     from rclpy.serialization import deserialize_message
     from geometry_msgs.msg import WrenchStamped
@@ -124,9 +124,16 @@ def read_run(bag_path):
     missing = [t for t in topics.GRAPH_TOPICS if t not in present]
     if missing:
         raise ValueError(f'{bag_path}: bag lacks signal topics {missing}')
+    def decode(topic, t_ns, data):
+        cls = WrenchStamped if topic == topics.WRENCH else JointState
+        try:
+            return deserialize_message(data, cls)
+        except RuntimeError:  # rclpy's RMWError: the CDR bytes are not a cls
+            raise ValueError(f'{bag_path}: the message on {topic} stamped {t_ns} ns is not'
+                             f' a valid {cls.__name__} (CDR decoding failed)') from None
+
     by_topic = {
-        topic: {t: deserialize_message(data, WrenchStamped if topic == topics.WRENCH
-                                       else JointState) for t, data in by_stamp.items()}
+        topic: {t: decode(topic, t, data) for t, data in by_stamp.items()}
         for topic, by_stamp in messages_by_stamp(bag_path, topics.GRAPH_TOPICS).items()}
     # The model publishes wrench-stamped outputs for every sample it takes;
     # the command and the drive state are joined "as of" t_k (see above).

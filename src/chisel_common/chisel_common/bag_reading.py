@@ -59,7 +59,7 @@ def _mcap_files(path):
 def _one_file(file, topics):
     try:
         with open(file, 'rb') as stream:
-            reader = make_reader(stream)
+            reader = make_reader(stream, validate_crcs=True)
             for index, (_, channel, message) in enumerate(
                     reader.iter_messages(topics=topics, log_time_order=True)):
                 yield message.log_time, str(file), index, channel.topic, message.data
