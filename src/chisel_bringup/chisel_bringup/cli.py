@@ -42,7 +42,24 @@ def _load(args, controller=None):
     return config, scenario
 
 
-def _operator_force(args, config, scenario):
+def _load_operator(args, controller):
+    """Config and operator (scripted, or hand and mallet with the drive in the loop)."""
+    from chisel_common.params import ParameterError
+    from chisel_force_sensor.operator import load_operator
+    from chisel_force_sensor.scenario import ScenarioError
+
+    from .config import load_config
+
+    try:
+        config = load_config(args.config, {'admittance': {'controller': controller}})
+        path = args.scenario or config['force_sensor']['scenario_file']
+        operator = load_operator(path, config['drive_sim']['control_period_s'])
+    except (ParameterError, ScenarioError) as exc:
+        raise UserError(str(exc)) from None
+    return config, operator
+
+
+def _operator_force(args, config, operator):
     dt = config['drive_sim']['control_period_s']
     if getattr(args, 'force_bag', None):
         from chisel_common.topics import WRENCH
@@ -51,7 +68,9 @@ def _operator_force(args, config, scenario):
             return read_bag_wrenches(args.force_bag, WRENCH)
         except (OSError, ValueError) as exc:
             raise UserError(f'--force-bag: {exc}') from None
-    return scenario.samples(dt)
+    if operator.closed_loop:
+        return operator  # sampled in the loop from the drive's state
+    return operator.scenario.samples(dt)
 
 
 def cmd_sim(args):
@@ -63,12 +82,12 @@ def cmd_sim(args):
     controllers = CONTROLLERS if args.controller == 'both' else (args.controller,)
     out = Path(args.out or 'out/sim')
     for controller in controllers:
-        config, scenario = _load(args, controller)
+        config, operator = _load_operator(args, controller)
         bag_dir = out / controller if len(controllers) > 1 else out
         require_empty_dir(bag_dir)
         t0 = time.perf_counter()
-        run = simulate_to_bag(config, _operator_force(args, config, scenario), bag_dir,
-                              custom_data={'chisel.scenario': scenario.name})
+        run = simulate_to_bag(config, _operator_force(args, config, operator), bag_dir,
+                              custom_data={'chisel.scenario': operator.name})
         elapsed = time.perf_counter() - t0
         print(f'chisel sim: {controller}: {run.num_samples} cycles'
               f' ({run.num_samples * config["drive_sim"]["control_period_s"]:.3f} s simulated)'

@@ -13,6 +13,7 @@ from chisel_common import topics
 from chisel_common.messages import wrench_msg
 from chisel_drive_sim.messages import joint_states_msg
 from chisel_drive_sim.parameters import make_drive
+from chisel_force_sensor.operator import Operator
 from chisel_virtual_model.messages import feedforward_msg, reference_msg, tissue_msg
 from chisel_virtual_model.parameters import make_chiseling_model
 
@@ -54,8 +55,11 @@ class Simulation:
 
         Parameters
         ----------
-        wrench : array_like, shape (N, 6)
-            Sensor samples ``(fx, fy, fz, tx, ty, tz)`` for cycles 0..N-1.
+        wrench : array_like, shape (N, 6), or Operator
+            Sensor samples ``(fx, fy, fz, tx, ty, tz)`` for cycles 0..N-1, or a
+            :class:`chisel_force_sensor.operator.Operator` (reset here, then
+            sampled in cycle ``k`` from the drive state measured at ``t_k``,
+            step 2 of the cycle in docs/design.md; its ``num_samples()`` cycles).
         start_ns : int
             Time of cycle 0; cycle ``k`` is at ``start_ns + k*dt``.
         on_cycle : callable, optional
@@ -64,18 +68,30 @@ class Simulation:
         disturbance : array_like, shape (N, 3), optional
             Drive input disturbance ``d`` per cycle [m/s].
         """
-        wrench = np.asarray(wrench, dtype=float)
-        if wrench.ndim != 2 or wrench.shape[1] != 6:
-            raise ValueError(f'wrench must have shape (N, 6), got {wrench.shape}')
+        operator = wrench if isinstance(wrench, Operator) else None
+        dt_s = self.config['drive_sim']['control_period_s']
+        if operator is None:
+            wrench = np.asarray(wrench, dtype=float)
+            if wrench.ndim != 2 or wrench.shape[1] != 6:
+                raise ValueError(f'wrench must have shape (N, 6), got {wrench.shape}')
+            n = wrench.shape[0]
+        else:
+            if operator.dt_s != dt_s:
+                raise ValueError(f'the operator samples every {operator.dt_s} s, the loop runs'
+                                 f' every {dt_s} s')
+            operator.reset()
+            n = operator.num_samples()
         self.reset()
-        n = wrench.shape[0]
         run = RunData.empty(n, meta={'controller': self.law.controller})
         drive, model, law = self.drive, self.model, self.law
         for k in range(n):
             t_ns = start_ns + k * self.dt_ns
             x_d = drive.position.copy()
             v_d = drive.velocity.copy()
-            sample = wrench[k]
+            if operator is None:
+                sample = wrench[k]
+            else:
+                sample = operator.sample(k, k * dt_s, x_d, v_d)
             out = model.step(sample[:3], x_d)
             cmd = law.step(out.reference_position_m, x_d, out.feedforward_velocity_m_s,
                            out.proper_feedforward_velocity_m_s)

@@ -483,6 +483,12 @@ class Scenario:
                                 source=source, path='document')
         top = _Fields(d, '', source, ('scenario',))
         top.require('scenario')
+        for key in ('hand', 'mallet'):
+            if isinstance(top.get('scenario', None), dict) and key in d['scenario']:
+                raise ScenarioError(
+                    'a hand or mallet operator depends on the drive state; load it with'
+                    ' chisel_force_sensor.operator.load_operator', source=source,
+                    path=f'scenario.{key}')
         sc = _Fields(top.get('scenario', None), 'scenario', source,
                      ('name', 'description', 'duration_s', 'noise', 'channels'))
         name = sc.string('name')
