@@ -269,11 +269,12 @@ def build_parser():
     p.add_argument('--out', default='out', help='directory for the bags (default: %(default)s)')
     p.set_defaults(func=cmd_demo)
 
-    # Subcommands that live in their own modules: figures (plot, bode, sweep)
-    # and the node graph (graph, bench).
-    from . import figures_cli, graph_cli
+    # Subcommands that live in their own modules: figures (plot, bode, sweep),
+    # the node graph (graph, bench) and scenario families (evaluate).
+    from . import evaluate_cli, figures_cli, graph_cli
     figures_cli.register(sub)
     graph_cli.register(sub)
+    evaluate_cli.register(sub)
     return parser
 
 
