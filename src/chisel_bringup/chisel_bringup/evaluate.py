@@ -136,8 +136,18 @@ def evaluate_family(config, members, controllers, jobs=2, progress=None):
     return doc
 
 
+#: Phases shorter than this are left out of :func:`summarize` (still in the table):
+#: a tissue that splits on the first blow has a chiseling phase of the blow's
+#: few milliseconds, and a ratio over three samples says nothing.
+MIN_PHASE_S = 0.05
+
+
 def summarize(doc):
-    """Per phase and controller: members won and lost against conventional, median ratio."""
+    """Per phase and controller: members won and lost against conventional, median ratio.
+
+    Phases shorter than :data:`MIN_PHASE_S` in either run are counted as ``short``
+    and left out of the wins, losses and ratios.
+    """
     summary = {}
     for c in doc['controllers']:
         if c == 'conventional' or 'conventional' not in doc['controllers']:
@@ -146,14 +156,22 @@ def summarize(doc):
         for phase in SCORE_PHASES:
             entry = {}
             for kind in ('position', 'velocity'):
-                pairs = [(m['runs'][c]['phases'][phase][f'{kind}_rms_ratio'], m['name'])
-                         for m in doc['members'] if phase in m['runs'][c]['phases']]
-                pairs = [(r, n) for r, n in pairs if r is not None]
+                pairs, short = [], 0
+                for m in doc['members']:
+                    mine = m['runs'][c]['phases'].get(phase)
+                    base = m['runs']['conventional']['phases'].get(phase)
+                    if mine is None or base is None or mine[f'{kind}_rms_ratio'] is None:
+                        continue
+                    if min(mine['duration_s'], base['duration_s']) < MIN_PHASE_S:
+                        short += 1
+                        continue
+                    pairs.append((mine[f'{kind}_rms_ratio'], m['name']))
                 if not pairs:
                     continue
                 ratios = [r for r, _ in pairs]
                 worst = max(pairs)
-                entry[kind] = {'members': len(pairs), 'wins': sum(r < 1.0 for r in ratios),
+                entry[kind] = {'members': len(pairs), 'short': short,
+                               'wins': sum(r < 1.0 for r in ratios),
                                'losses': sum(r > 1.0 for r in ratios),
                                'median_ratio': statistics.median(ratios),
                                'best_ratio': min(ratios), 'worst_ratio': worst[0],
@@ -196,12 +214,15 @@ def scorecard_markdown(doc):
               f" {doc['wall_s']:.1f} s with {doc['jobs']} worker(s).\n\n")
     for c, phases in doc['summary'].items():
         out.write(f'## {c} against conventional (RMS ratio; below 1: {c} tracks closer)\n\n')
-        out.write('| phase | members | position wins | losses | median | worst (member) |'
+        out.write(f'Phases shorter than {MIN_PHASE_S:g} s (e.g. a chiseling phase that is'
+                  ' one blow because the tissue split on it) are left out: column short.\n\n')
+        out.write('| phase | members | short | position wins | losses | median | worst (member) |'
                   ' velocity wins | losses | median | worst (member) |\n')
-        out.write('|---|---|---|---|---|---|---|---|---|---|\n')
+        out.write('|---|---|---|---|---|---|---|---|---|---|---|\n')
         for phase, e in phases.items():
             p, v = e.get('position'), e.get('velocity')
-            cells = [phase, str(p['members'] if p else v['members'])]
+            first = p or v
+            cells = [phase, str(first['members']), str(first['short'])]
             for x in (p, v):
                 cells += ([str(x['wins']), str(x['losses']), f"{x['median_ratio']:.3f}",
                            f"{x['worst_ratio']:.3f} ({x['worst_member']})"] if x
@@ -240,11 +261,12 @@ def write_scorecard(doc, out_dir, members=None):
     return paths
 
 
-def progress_line(stream=sys.stderr):
-    """Return a ``progress`` callback printing one updating line to ``stream``."""
+def progress_line(stream=None):
+    """Return a ``progress`` callback printing one updating line to ``stream`` (stderr)."""
     def show(done, total, result, elapsed):
+        out = stream or sys.stderr
         end = '\n' if done == total else ''
-        stream.write(f"\rchisel evaluate: {done}/{total} runs ({result['member']}"
-                     f" {result['controller']}) {elapsed:.1f} s{end}")
-        stream.flush()
+        out.write(f"\rchisel evaluate: {done}/{total} runs ({result['member']}"
+                  f" {result['controller']}) {elapsed:.1f} s{end}")
+        out.flush()
     return show
