@@ -55,6 +55,9 @@ message names the file and the field path, e.g.
 
 - unknown keys are errors at every level, so a typo never passes silently; so are
   duplicate keys in a YAML mapping (PyYAML would otherwise keep the last one);
+- a ``hand`` or ``mallet`` section (an operator with the drive in the loop,
+  :mod:`chisel_force_sensor.operator`) is refused here with a pointer to
+  ``load_operator``, so a caller that only knows scripts never ignores a hand;
 - every number must be a finite int or float (not a bool, not a string);
 - ``0 <= start_s < end_s <= duration_s``; ``0 <= time_s`` and
   ``time_s + width_s <= duration_s``, ``width_s > 0``; frequencies ``>= 0``.
