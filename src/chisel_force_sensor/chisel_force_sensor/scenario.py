@@ -55,6 +55,9 @@ message names the file and the field path, e.g.
 
 - unknown keys are errors at every level, so a typo never passes silently; so are
   duplicate keys in a YAML mapping (PyYAML would otherwise keep the last one);
+- a ``hand`` or ``mallet`` section (an operator with the drive in the loop,
+  :mod:`chisel_force_sensor.operator`) is refused here with a pointer to
+  ``load_operator``, so a caller that only knows scripts never ignores a hand;
 - every number must be a finite int or float (not a bool, not a string);
 - ``0 <= start_s < end_s <= duration_s``; ``0 <= time_s`` and
   ``time_s + width_s <= duration_s``, ``width_s > 0``; frequencies ``>= 0``.
@@ -458,6 +461,12 @@ class Scenario:
                                 source=source, path='document')
         top = _Fields(d, '', source, ('scenario',))
         top.require('scenario')
+        for key in ('hand', 'mallet'):
+            if isinstance(top.get('scenario', None), dict) and key in d['scenario']:
+                raise ScenarioError(
+                    'a hand or mallet operator depends on the drive state; load it with'
+                    ' chisel_force_sensor.operator.load_operator', source=source,
+                    path=f'scenario.{key}')
         sc = _Fields(top.get('scenario', None), 'scenario', source,
                      ('name', 'description', 'duration_s', 'noise', 'channels'))
         name = sc.string('name')
