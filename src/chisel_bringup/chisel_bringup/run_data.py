@@ -124,6 +124,7 @@ def read_run(bag_path):
     missing = [t for t in topics.GRAPH_TOPICS if t not in present]
     if missing:
         raise ValueError(f'{bag_path}: bag lacks signal topics {missing}')
+
     def decode(topic, t_ns, data):
         cls = WrenchStamped if topic == topics.WRENCH else JointState
         try:

@@ -8,7 +8,8 @@ import yaml
 
 from chisel_force_sensor.family import PARAMETERS, load_family, member_scenario
 from chisel_force_sensor.operator import HandOperator, load_operator
-from chisel_force_sensor.scenario import ScenarioError, _Loader
+from chisel_common.yaml_io import load_yaml
+from chisel_force_sensor.scenario import ScenarioError
 
 WORKSPACE = Path(__file__).resolve().parents[3]
 FAMILIES = WORKSPACE / 'config' / 'scenarios' / 'families'
@@ -53,7 +54,7 @@ def test_shipped_families_expand_to_plain_scenarios(tmp_path, name, count):
     for member, _, doc in members[:4]:
         path = tmp_path / f'{member}.yaml'
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
-        assert yaml.load(path.read_text(), Loader=_Loader) == doc   # the file round-trips
+        assert load_yaml(path.read_text()) == doc   # the file round-trips
         assert isinstance(load_operator(path, 0.001), HandOperator)
 
 
