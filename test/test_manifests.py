@@ -27,6 +27,8 @@ ROSDEP_KEYS = {
     'PIL': 'python3-pil',
     'pytest': 'python3-pytest',
     'mcap': 'python3-mcap-pip',
+    'zstandard': 'python3-zstandard',
+    'lz4': 'python3-lz4',
     'control': 'python3-control-pip',
     'rosbags': 'python3-rosbags-pip',
     'rclpy': 'rclpy',

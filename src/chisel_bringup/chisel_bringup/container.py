@@ -48,6 +48,8 @@ def _parse(argv):
     parser.add_argument('--floor', type=float, default=None, metavar='S',
                         help="run the benchmark's floor instead (the bare chain, no"
                         ' computation, chisel_bringup.floor) for S seconds')
+    parser.add_argument('--period', type=float, default=0.001, metavar='S',
+                        help='control period of the floor (default %(default)s s)')
     own, ros_args = argv, []
     if '--ros-args' in argv:
         i = argv.index('--ros-args')
@@ -58,7 +60,9 @@ def _parse(argv):
     if unknown or not names or len(set(names)) != len(names):
         parser.exit(2, f'container: --nodes: expected distinct names from'
                     f' {", ".join(NODE_NAMES)}, got {args.nodes!r}\n')
-    return [n for n in NODE_NAMES if n in names], args.floor, ros_args
+    if not 1e-5 <= args.period <= 0.1:
+        parser.exit(2, f'container: --period: must be in [1e-05, 0.1] s, got {args.period}\n')
+    return [n for n in NODE_NAMES if n in names], (args.floor, args.period), ros_args
 
 
 def main(argv=None):
@@ -66,10 +70,10 @@ def main(argv=None):
     from chisel_common import ros
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    names, floor_s, ros_args = _parse(argv)
+    names, (floor_s, period_s), ros_args = _parse(argv)
     if floor_s is not None:
         from .floor import floor_factories
-        factories = floor_factories(floor_s)
+        factories = floor_factories(floor_s, period_s)
     else:
         classes = node_classes()
         factories = [classes[n] for n in names]

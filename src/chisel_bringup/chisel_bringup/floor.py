@@ -27,7 +27,6 @@ from chisel_common.wire import (COMMAND, FEEDFORWARD, JOINT_STATES, REFERENCE, T
 
 __all__ = ['floor_factories', 'parse_floor_reports']
 
-_PERIOD_S = 0.001
 _ZERO3 = [0.0] * 3
 _ZERO6 = [0.0] * 6
 
@@ -55,17 +54,17 @@ class FloorSensor(_FloorNode):
     and it ends the run (``done``) after ``num_samples`` and a 0.1 s linger.
     """
 
-    def __init__(self, num_samples):
+    def __init__(self, num_samples, period_s):
         super().__init__('force_sensor')
         self._pub = self.create_publisher(WrenchStamped, topics.WRENCH,
                                           ros.qos_profile('realtime'))
         self._layout = WrenchLayout(topics.SENSOR_FRAME)
-        self._schedule = TickSchedule(int(_PERIOD_S * 1e9))
+        self._schedule = TickSchedule(int(round(period_s * 1e9)))
         self._barrier = ros.GraphBarrier(
             self, ros.graph_endpoints(recorder=False, lockstep=False), 0.5)
         self._num_samples = int(num_samples)
         self.done = False
-        self._timer = ros.create_loop_timer(self, _PERIOD_S, self._tick, order=1)
+        self._timer = ros.create_loop_timer(self, period_s, self._tick, order=1)
 
     def _tick(self):
         now = self._now_ns()
@@ -73,6 +72,7 @@ class FloorSensor(_FloorNode):
             if not self._barrier.ready():
                 return
             self._schedule.start(self._timer.current_deadline_ns(now))
+            self.get_logger().info('realtime: sampling started')
         for k in self._schedule.due(now):
             if k < self._num_samples:
                 self._pub.publish(self._layout.encode(self._schedule.time_of(k), _ZERO6))
@@ -130,14 +130,14 @@ class FloorController(_FloorNode):
 class FloorDrive(_FloorNode):
     """Publishes a constant state on each deadline; measures command arrival."""
 
-    def __init__(self):
+    def __init__(self, period_s):
         super().__init__('drive_sim')
         self._pub = self.create_publisher(JointState, topics.JOINT_STATES,
                                           ros.qos_profile('realtime'))
         ros.subscribe(self, JointState, topics.COMMAND, self._on_command,
                       ros.qos_profile('realtime', subscription=True), raw=True)
-        self._schedule = TickSchedule(int(_PERIOD_S * 1e9))
-        self._timer = ros.create_loop_timer(self, _PERIOD_S, self._tick, order=0)
+        self._schedule = TickSchedule(int(round(period_s * 1e9)))
+        self._timer = ros.create_loop_timer(self, period_s, self._tick, order=0)
         self.applied = ros.LatencyStats()
 
     def _tick(self):
@@ -156,10 +156,11 @@ class FloorDrive(_FloorNode):
                 'commands': self.applied.count, 'latency_s': self.applied.summary()}
 
 
-def floor_factories(duration_s):
+def floor_factories(duration_s, period_s=0.001):
     """Return the floor nodes' factories, in the container's construction order."""
     return [FloorModel, FloorController,
-            lambda: FloorSensor(int(round(duration_s / _PERIOD_S))), FloorDrive]
+            lambda: FloorSensor(int(round(duration_s / period_s)), period_s),
+            lambda: FloorDrive(period_s)]
 
 
 def parse_floor_reports(log_text):

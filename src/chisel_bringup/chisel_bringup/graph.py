@@ -45,8 +45,8 @@ from chisel_common.topics import GRAPH_TOPICS
 from .config import load_config
 from .run_data import bag_custom_data
 
-__all__ = ['GraphError', 'GraphResult', 'NODES', 'SHAPES', 'executable', 'run_graph',
-           'summarize']
+__all__ = ['GraphError', 'GraphResult', 'FloorResult', 'NODES', 'SHAPES', 'executable',
+           'run_graph', 'run_floor', 'summarize']
 
 #: (package, executable, node name) in start order; the recorder first, so it
 #: is matched by the time the data flows.
@@ -92,8 +92,14 @@ class GraphResult:
         From the first recorded message to the last (the stepping itself).
     num_samples : int
     cpu_s : dict
-        Node name -> CPU time used [s], from ``/proc/<pid>/stat`` before the stop,
-        or from the node's exit log line (the recorder exits by itself).
+        Process name -> CPU time used [s], from ``/proc/<pid>/stat`` before the
+        stop, or from the process's exit log line (if it exited by itself).
+    steady_cpu_s : dict
+        Process name -> CPU time [s] from the start of the stepping (the
+        sensor's or the drive's start line in its log) to the end: the loop's
+        cost without start-up (imports, discovery).
+    steady_wall_s : float
+        Wall time of that same span [s].
     """
 
     bag_dir: Path
@@ -107,6 +113,8 @@ class GraphResult:
     num_samples: int = 0
     pids: dict = field(default_factory=dict)
     cpu_s: dict = field(default_factory=dict)
+    steady_cpu_s: dict = field(default_factory=dict)
+    steady_wall_s: float = 0.0
 
 
 def executable(package, name):
@@ -243,6 +251,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     finisher = next(name for name, nodes in launches if 'recorder' in nodes)
     procs = {}
     logs = []
+    cpu_at_start = None
     t0 = time.monotonic()
     try:
         for name, nodes in launches:
@@ -274,7 +283,13 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         if not lockstep:
             deadline = min(deadline, t0 + n * dt_s + margin_s + 10.0)
         last = procs[finisher]
+        start_log = result.logs['force_sensor' if not lockstep else 'drive_sim']
+        start_marker = 'sampling started' if not lockstep else 'starting the clock'
+        cpu_at_start = steady_t0 = None
         while last.poll() is None:
+            if cpu_at_start is None and _log_has(start_log, start_marker):
+                cpu_at_start = {name: _cpu_s(p.pid) for name, p in procs.items()}
+                steady_t0 = time.monotonic()
             for name, proc in procs.items():
                 code = proc.poll()
                 if name != finisher and code is not None and on_started is None:
@@ -290,6 +305,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                              f'{result.logs[finisher]}: {_tail(result.logs[finisher])}')
     finally:
         result.cpu_s = {name: _cpu_s(p.pid) for name, p in procs.items()}
+        t_end = time.monotonic()
         _stop([p for name, p in procs.items() if name != finisher])
         _stop([p for name, p in procs.items() if name == finisher])
         for log in logs:
@@ -298,6 +314,11 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         for name, cpu in result.cpu_s.items():
             if cpu is None:
                 result.cpu_s[name] = _logged_cpu_s(result.logs[name])
+        if cpu_at_start is not None:
+            result.steady_wall_s = t_end - steady_t0
+            result.steady_cpu_s = {
+                name: cpu - cpu_at_start[name] for name, cpu in result.cpu_s.items()
+                if cpu is not None and cpu_at_start.get(name) is not None}
     if lockstep:
         result.run_time_s = _lockstep_wall_time(result.logs['drive_sim'],
                                                 result.logs['recorder'])
@@ -310,6 +331,66 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         except Exception:  # noqa: BLE001 - the caller checks the bag; this is informative
             pass
     return result
+
+
+@dataclass
+class FloorResult:
+    """What a floor run (``container --floor``) measured.
+
+    Attributes
+    ----------
+    reports : dict
+        Node name -> its ``floor`` report (chisel_bringup.floor).
+    cpu_s, steady_cpu_s : float
+        CPU time of the process [s]: all of it, and from the first sample on.
+    steady_wall_s : float
+        Wall time from the first sample on [s].
+    log : pathlib.Path
+    """
+
+    reports: dict
+    cpu_s: float
+    steady_cpu_s: float
+    steady_wall_s: float
+    log: Path
+
+
+def run_floor(duration_s, out_dir, *, period_s=0.001, env=None, timeout_s=60.0):
+    """Run the benchmark's floor (the bare chain in one container) for ``duration_s``.
+
+    Raises
+    ------
+    GraphError
+        If the container fails or times out.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_path = out_dir / 'floor.log'
+    args = [executable('chisel_bringup', 'container'), '--floor', f'{duration_s:g}',
+            '--period', f'{period_s:g}']
+    t0 = time.monotonic()
+    cpu_at_start = steady_t0 = None
+    with open(log_path, 'w') as log:
+        proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True)
+        try:
+            while proc.poll() is None:
+                if cpu_at_start is None and _log_has(log_path, 'sampling started'):
+                    cpu_at_start, steady_t0 = _cpu_s(proc.pid), time.monotonic()
+                if time.monotonic() - t0 > timeout_s + duration_s:
+                    raise GraphError(f'floor run timed out; see {log_path}')
+                time.sleep(0.05)
+        finally:
+            t_end = time.monotonic()
+            _stop([proc])
+    if proc.returncode != 0:
+        raise GraphError(f'floor container exited with code {proc.returncode}; see {log_path}:'
+                         f' {_tail(log_path)}')
+    from .floor import parse_floor_reports
+    cpu = _logged_cpu_s(log_path) or 0.0
+    return FloorResult(parse_floor_reports(log_path.read_text()), cpu,
+                       cpu - (cpu_at_start or 0.0),
+                       t_end - steady_t0 if steady_t0 is not None else 0.0, log_path)
 
 
 def _launches(shape, recorder):
@@ -367,6 +448,13 @@ def _logged_cpu_s(log_path):
     except OSError:
         return None
     return float(found[-1]) if found else None
+
+
+def _log_has(path, marker):
+    try:
+        return marker in Path(path).read_text()
+    except OSError:
+        return False
 
 
 def _tail(path, lines=3):

@@ -1,14 +1,14 @@
 """``chisel graph`` and ``chisel bench``: the node graph as processes, and its timing."""
 
 import json
-import time
 from pathlib import Path
 
+from chisel_admittance.admittance_law import CONTROLLERS
+
 from .cli_common import UserError, require_empty_dir
+from .graph import SHAPES
 
 __all__ = ['register']
-
-CONTROLLERS = ('two_dof', 'conventional')
 
 
 def register(sub):
@@ -27,19 +27,32 @@ def register(sub):
                    help="operator replay: the sensor publishes this bag's recorded wrench")
     p.set_defaults(func=cmd_graph)
 
-    p = sub.add_parser('bench', help='timing figures: realtime graph at the control rate with'
-                       ' the recorder, then lock-step steps per second')
+    p = sub.add_parser('bench', help='timing figures: the realtime graph with the recorder'
+                       ' beside its floor (the bare chain), then lock-step steps per second')
     p.add_argument('--config', default='config/chisel.yaml')
     p.add_argument('--scenario', default='config/scenarios/default.yaml')
     p.add_argument('--duration', type=float, default=10.0, metavar='S',
-                   help='realtime run length (default %(default)s s)')
+                   help='length of each realtime, floor and lock-step run (default %(default)s s)')
+    p.add_argument('--repeat', type=int, default=3, metavar='N',
+                   help='runs of each; medians are reported (default %(default)s)')
+    p.add_argument('--load', type=int, default=0, metavar='N',
+                   help='N busy background processes during the realtime and floor runs')
+    p.add_argument('--period', type=float, default=None, metavar='S',
+                   help="control period (default: the config's); 0.0005 runs at 2 kHz")
+    p.add_argument('--shape', choices=SHAPES, default='container',
+                   help='deployment of the realtime graph (default %(default)s)')
     p.add_argument('--out', default='out/bench')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_bench)
 
 
-def run_and_summarize(config, scenario, controller, mode, out, duration=None, force_bag=None):
-    """Run the graph once; return ``(GraphResult, Analysis, LoopTiming)``."""
+def run_and_summarize(config, scenario, controller, mode, out, duration=None, force_bag=None,
+                      **graph_args):
+    """Run the graph once; return ``(GraphResult, Analysis, LoopTiming)``.
+
+    ``graph_args`` go to :func:`~chisel_bringup.graph.run_graph` (``shape``,
+    ``extra_params``).
+    """
     from .analysis import analyze
     from .graph import GraphError, run_graph
     from .run_data import read_run
@@ -52,7 +65,7 @@ def run_and_summarize(config, scenario, controller, mode, out, duration=None, fo
         raise UserError(f'--force-bag {force_bag}: no such bag')
     try:
         result = run_graph(config, scenario, controller, mode, out, duration_s=duration,
-                           force_bag=force_bag)
+                           force_bag=force_bag, **graph_args)
     except GraphError as exc:
         raise UserError(str(exc)) from None
     bad = {n: c for n, c in result.exit_codes.items() if c not in (0, None)}
@@ -91,35 +104,34 @@ def cmd_graph(args):
 
 
 def cmd_bench(args):
-    """Realtime figures with the recorder on, then lock-step speed."""
-    from .timing import format_timing
+    """Realtime figures beside the floor's, then lock-step speed; medians of ``--repeat``."""
+    from .bench import format_bench, median_figures, run_bench_once
 
+    if args.repeat < 1:
+        raise UserError(f'--repeat: must be >= 1, got {args.repeat}')
+    if args.load < 0:
+        raise UserError(f'--load: must be >= 0, got {args.load}')
+    if args.period is not None and not 1e-5 <= args.period <= 0.1:
+        raise UserError(f'--period: must be in [1e-05, 0.1] s, got {args.period}')
+    for path in (args.config, args.scenario):
+        if not Path(path).is_file():
+            raise UserError(f'{path}: no such file')
     out = require_empty_dir(args.out)
-    rt, _, timing = run_and_summarize(args.config, args.scenario, 'two_dof', 'realtime',
-                                      out / 'realtime', args.duration)
-    t0 = time.perf_counter()
-    ls, _, _ = run_and_summarize(args.config, args.scenario, 'two_dof', 'lockstep',
-                                 out / 'lockstep')
-    lock_wall = time.perf_counter() - t0
-    figures = {
-        'realtime': dict(timing.to_dict(), duration_s=args.duration,
-                         cpu_s={n: c for n, c in rt.cpu_s.items()}),
-        'lockstep': {'steps': ls.num_samples, 'stepping_s': ls.run_time_s,
-                     'steps_per_s': ls.num_samples / ls.run_time_s if ls.run_time_s else None,
-                     'wall_incl_startup_s': lock_wall,
-                     'scenario_s': ls.num_samples * 1e-3,
-                     'cpu_s': dict(ls.cpu_s)},
-    }
+    runs = []
+    for i in range(args.repeat):
+        if not args.json:
+            print(f'chisel bench: run {i + 1} of {args.repeat}', flush=True)
+        runs.append(run_bench_once(args.config, args.scenario, out / f'run{i + 1}',
+                                   duration_s=args.duration, load=args.load,
+                                   period_s=args.period, shape=args.shape,
+                                   summarize=run_and_summarize))
+    figures = median_figures(runs)
+    figures['settings'] = {'duration_s': args.duration, 'repeat': args.repeat,
+                           'load': args.load, 'shape': args.shape,
+                           'control_period_s': figures['realtime'].get('control_period_s')}
+    figures['runs'] = runs
     if args.json:
         print(json.dumps(figures, indent=2))
-        return 0
-    print(f'chisel bench: realtime {args.duration:g} s at the control rate, recorder on')
-    print(format_timing(timing))
-    cpu = ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_s.items() if c is not None)
-    print(f'  CPU s per process: {cpu}')
-    print('  targets (SPEC 9): p99 < 1 ms, < 0.1 % stale cycles, 0 lost samples')
-    lk = figures['lockstep']
-    print(f'lock-step, default scenario: {lk["steps"]} steps in {lk["stepping_s"]:.2f} s'
-          f' ({lk["steps_per_s"]:.0f} steps/s; real time is 1000), {lock_wall:.2f} s'
-          ' with start-up')
+    else:
+        print(format_bench(figures))
     return 0

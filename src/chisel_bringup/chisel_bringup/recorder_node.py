@@ -28,8 +28,16 @@ from chisel_common.params import ParamSpec
 
 from .bag import DEFAULT_CHUNK_SIZE, BagWriter
 
-#: Chunk size of a recorder writing as idle work: closing one costs ~0.5 ms.
-IDLE_CHUNK_SIZE = 64 * 1024
+#: A recorder writing as idle work closes its chunks itself, when the control
+#: loop's next deadline leaves time: at IDLE_CHUNK_SIZE (closing a 16 KiB chunk
+#: takes ~0.2 ms, a 64 KiB one ~0.5 ms, the 4 MiB writer limit 25-50 ms),
+#: or at IDLE_CHUNK_FORCE whatever the deadline (a loop that never idles).
+IDLE_CHUNK_SIZE = 16 * 1024
+IDLE_CHUNK_FORCE = 128 * 1024
+IDLE_CHUNK_LIMIT = 4 * 1024 * 1024
+#: Idle time [ns] needed to close a chunk, and to write one message.
+CLOSE_CHUNK_NS = 300_000
+WRITE_NS = 30_000
 
 #: Flush (close the chunk, write, fsync) at least this often [s].
 FLUSH_INTERVAL_S = 1.0
@@ -86,7 +94,7 @@ class RecorderNode(Node):
             # Queued writes flush on their own schedule (_idle_write).
             queued = ros.control_loop() is not None
             self.writer = BagWriter(p['output_dir'], custom_data=custom,
-                                    chunk_size=IDLE_CHUNK_SIZE if queued else DEFAULT_CHUNK_SIZE,
+                                    chunk_size=IDLE_CHUNK_LIMIT if queued else DEFAULT_CHUNK_SIZE,
                                     flush_interval_s=None if queued else 1.0)
         except (ValueError, OSError) as exc:
             raise ros.StartupError(f"recorder: parameter 'output_dir': {exc}") from None
@@ -98,6 +106,7 @@ class RecorderNode(Node):
         self._stop_at = None
         self._stop_after = p['stop_after_cycles']
         self._queue = collections.deque()
+        self._chunk_bytes = 0
         self._loop = ros.control_loop()
         self._last_flush = time.monotonic()
         self._sync_request = threading.Event()
@@ -133,18 +142,30 @@ class RecorderNode(Node):
         return on_message
 
     def _idle_write(self, until_ns):
-        """Write queued messages until ``until_ns`` (system clock); return if any remain."""
+        """Write queued messages until ``until_ns`` (system clock); return if any remain.
+
+        Each write stops short of the deadline by one message's time; a chunk
+        is closed (and every second the file flushed, then fsynced by the
+        sync thread) only when the deadline leaves time for it.
+        """
         queue = self._queue
-        while queue and time.time_ns() < until_ns:
-            self._write(*queue.popleft())
-        if not queue and time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S \
-                and time.time_ns() < until_ns:
-            self._last_flush = time.monotonic()
+        clock = time.time_ns
+        while queue and clock() < until_ns - WRITE_NS:
+            topic, data, t_ns = queue.popleft()
+            self._write(topic, data, t_ns)
+            if data is not None:
+                self._chunk_bytes += len(data)
+        due = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
+        if (due or self._chunk_bytes >= IDLE_CHUNK_SIZE) and clock() < until_ns - CLOSE_CHUNK_NS \
+                or self._chunk_bytes >= IDLE_CHUNK_FORCE:
+            self._chunk_bytes = 0
             try:
                 self.writer.flush(sync=False)
-                self._sync_request.set()
             except (OSError, ValueError) as exc:
                 self._report(exc)
+            if due:
+                self._last_flush = time.monotonic()
+                self._sync_request.set()
         return bool(queue)
 
     def _sync_loop(self):

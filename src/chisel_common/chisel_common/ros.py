@@ -365,15 +365,17 @@ class GraphBarrier:
 class LatencyStats:
     """Latencies of a run [s] in a histogram: constant-time ``add`` and ``summary``.
 
-    1 us bins up to ``range_s``; latencies beyond are kept exactly (rare), so
-    percentiles are exact to 1 us and taking them costs the same after ten
-    seconds as after ten hours: the nodes report them on ``/diagnostics`` at
-    5 Hz from the 1 kHz thread, where sorting every value would stall a cycle
-    longer and longer as a run goes on.
+    ``bin_s`` (2 us) bins up to ``range_s``; latencies beyond are kept exactly
+    (rare), so percentiles are exact to 2 us and taking them costs the same
+    (~25 us) after ten seconds as after ten hours: the nodes report them on
+    ``/diagnostics`` at 5 Hz from the 1 kHz thread, where sorting every value
+    would stall a cycle longer and longer as a run goes on.
     """
 
-    def __init__(self, range_s=0.02):
-        self._bins = np.zeros(int(round(range_s * 1e6)), dtype=np.int64)
+    def __init__(self, range_s=0.02, bin_s=2e-6):
+        self._scale = 1.0 / bin_s
+        self._bin_s = bin_s
+        self._bins = np.zeros(int(round(range_s / bin_s)), dtype=np.int64)
         self._size = self._bins.size
         self._beyond = []
         self._n = 0
@@ -381,7 +383,7 @@ class LatencyStats:
 
     def add(self, value_s):
         """Record one latency [s] (negative values count as 0)."""
-        i = int(value_s * 1e6)
+        i = int(value_s * self._scale)
         if i < self._size:
             self._bins[i if i > 0 else 0] += 1
         else:
@@ -399,7 +401,7 @@ class LatencyStats:
         """``{'p50': ..., 'p99': ..., 'p99.9': ..., 'max': ...}`` in seconds (empty if none).
 
         Nearest-rank percentiles; within the histogram, the upper edge of the
-        1 us bin holding the rank (capped at the maximum).
+        bin holding the rank (capped at the maximum).
         """
         if self._n == 0:
             return {}
@@ -411,7 +413,7 @@ class LatencyStats:
             rank = max(1, int(np.ceil(q * self._n)))
             if rank <= in_bins:
                 i = int(np.searchsorted(cumulative, rank))
-                out[key] = min((i + 1) * 1e-6, self._max)
+                out[key] = min((i + 1) * self._bin_s, self._max)
             else:
                 out[key] = beyond[rank - in_bins - 1]
         out['max'] = self._max
@@ -420,6 +422,11 @@ class LatencyStats:
 
 class Diagnostics:
     """Publishes one node's health on ``/diagnostics`` at ``rate_hz`` (steady clock).
+
+    Under :func:`run_nodes` the status is published as the control loop's
+    idle work (when due, and when the next deadline leaves time: building a
+    ``DiagnosticArray`` takes a few hundred microseconds in the loaded
+    loop); elsewhere on a steady-clock rcl timer.
 
     Parameters
     ----------
@@ -430,6 +437,9 @@ class Diagnostics:
     rate_hz : float
     """
 
+    #: Idle time [ns] a status needs before the next deadline.
+    PUBLISH_NS = 500_000
+
     def __init__(self, node, values, rate_hz=5.0):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
         from rclpy.clock import Clock, ClockType
@@ -437,9 +447,22 @@ class Diagnostics:
         self._node = node
         self._values = values
         self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        # Steady clock: health must be published even while sim time stands still.
-        self._timer = node.create_timer(1.0 / rate_hz, self.publish,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._period_s = 1.0 / rate_hz
+        self._next = time.monotonic()
+        loop = control_loop()
+        if loop is not None:
+            loop.add_idle_work(self._idle)
+        else:
+            # Steady clock: health must be published even while sim time stands still.
+            self._timer = node.create_timer(self._period_s, self.publish,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _idle(self, until_ns):
+        now = time.monotonic()
+        if now >= self._next and time.time_ns() < until_ns - self.PUBLISH_NS:
+            self._next = max(self._next + self._period_s, now)
+            self.publish()
+        return False
 
     def publish(self):
         """Publish the node's status now."""
@@ -543,7 +566,7 @@ class ControlLoop:
     """
 
     #: Idle work stops this long before the next timer deadline [ns].
-    IDLE_MARGIN_NS = 150_000
+    IDLE_MARGIN_NS = 100_000
     #: Without timers (lock-step), idle work gets this slice [ns] ...
     IDLE_SLICE_NS = 2_000_000
     #: ... at the latest after this many callbacks in a row.
@@ -679,7 +702,7 @@ DEFAULT_RT_PRIORITY = 40
 #: CPython's GIL switch interval in a realtime process [s] (run_nodes).
 REALTIME_SWITCH_INTERVAL_S = 1e-4
 
-_MCL_CURRENT, _MCL_FUTURE = 1, 2
+_MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 
 
 def realtime_scheduling(priority=None):
@@ -715,8 +738,13 @@ def realtime_scheduling(priority=None):
     try:
         import ctypes
         libc = ctypes.CDLL(None, use_errno=True)
-        if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
-            raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
+        # Everything mapped now is faulted in and locked (code, heap); later
+        # allocations are locked as they are touched (MCL_ONFAULT): populating
+        # each new mapping at once (plain MCL_FUTURE) stalled a cycle by
+        # ~27 ms when the recorder's first chunk was allocated.
+        for flags in (_MCL_CURRENT, _MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT):
+            if libc.mlockall(flags) != 0:
+                raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
         parts.append('memory locked')
     except (OSError, AttributeError) as exc:
         parts.append(f'memory not locked ({exc})')

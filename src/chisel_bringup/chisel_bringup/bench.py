@@ -1,0 +1,213 @@
+"""``chisel bench``: the realtime graph beside its floor, and lock-step speed.
+
+One bench run is three graph runs of the same length on the same machine:
+
+floor
+    ``container --floor``: the deployed shape's bare chain (same process,
+    names, topics, types, QoS, serialized messages, executor and control loop;
+    no computation, no recording), chisel_bringup.floor.
+realtime
+    The graph in realtime with the recorder, two-DOF control, on the scenario
+    (past its end the operator has let go).
+lockstep
+    The same scenario and length in lock-step: steps per second, and the
+    reference the realtime run's outcome (blows, split, per-phase errors) is
+    compared with.
+
+Figures are medians over runs (``median_figures``). Timing figures are
+benchmark output, never test assertions (docs/results.md says why).
+Computing here; :func:`format_bench` presents.
+"""
+
+import os
+import signal
+import statistics
+import subprocess
+import sys
+
+__all__ = ['TARGETS', 'run_bench_once', 'median_figures', 'format_bench']
+
+#: The realtime goals (docs/design.md, "Acceptance figures"): key -> (limit, text).
+TARGETS = {
+    'latency_p99_ms': (1.0, '< 1 ms'),
+    'latency_p99.9_ms': (2.0, '< 2 ms'),
+    'stale_percent': (0.1, '< 0.1 %'),
+    'lost_samples': (0, '0'),
+    'late_tick_percent': (0.1, '< 0.1 %'),
+    'cpu_cores': (1.0, '<= 1 core'),
+}
+
+_BUSY = 'while True:\n    pass\n'
+
+
+def _start_load(n):
+    """Start ``n`` busy processes at normal priority (a loaded machine)."""
+    return [subprocess.Popen([sys.executable, '-c', _BUSY], start_new_session=True)
+            for _ in range(n)]
+
+
+def _stop_load(procs):
+    for proc in procs:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
+def _split_blow(analysis):
+    """1-based index of the blow that split the tissue, or None."""
+    events = analysis.events
+    if events.split_s is None:
+        return None
+    for i, blow in enumerate(events.blows, 1):
+        if abs(blow['end_s'] - events.split_s) < 1e-6:
+            return i
+    return None
+
+
+def _ms(latency_s):
+    return {f'{k}_ms': v * 1e3 for k, v in latency_s.items()}
+
+
+def _realtime_figures(result, timing):
+    cpu = dict(result.steady_cpu_s)
+    wall = result.steady_wall_s or 1e-9
+    samples = timing.sensor_samples or 1
+    late = timing.missed_sensor_ticks + timing.missed_drive_ticks
+    lat = _ms(timing.latency_s)
+    return {
+        'latency_p50_ms': lat.get('p50_ms'), 'latency_p99_ms': lat.get('p99_ms'),
+        'latency_p99.9_ms': lat.get('p99.9_ms'), 'latency_max_ms': lat.get('max_ms'),
+        'stale_percent': 100.0 * timing.stale_cycles / samples,
+        'lost_samples': timing.lost_samples, 'sensor_samples': timing.sensor_samples,
+        'late_tick_percent': 100.0 * late / (2 * samples),
+        'cpu_cores': sum(cpu.values()) / wall, 'cpu_s_per_process': cpu,
+        'wall_s': result.steady_wall_s,
+    }
+
+
+def _floor_figures(floor):
+    sensor = floor.reports.get('force_sensor', {})
+    drive = floor.reports.get('drive_sim', {})
+    model = floor.reports.get('virtual_model', {})
+    samples = sensor.get('samples', 0) or 1
+    lat = _ms(drive.get('latency_s', {}))
+    late = sensor.get('late_ticks', 0) + drive.get('late_ticks', 0)
+    wall = floor.steady_wall_s or 1e-9
+    return {
+        'latency_p50_ms': lat.get('p50_ms'), 'latency_p99_ms': lat.get('p99_ms'),
+        'latency_p99.9_ms': lat.get('p99.9_ms'), 'latency_max_ms': lat.get('max_ms'),
+        # The floor has no watchdog: a sample whose command never came is its stale cycle.
+        'stale_percent': 100.0 * max(0, samples - drive.get('commands', 0)) / samples,
+        'lost_samples': max(0, samples - model.get('cycles', 0)),
+        'sensor_samples': sensor.get('samples', 0),
+        'late_tick_percent': 100.0 * late / (2 * samples),
+        'cpu_cores': floor.steady_cpu_s / wall,
+        'cpu_s_per_process': {'container': floor.steady_cpu_s}, 'wall_s': floor.steady_wall_s,
+    }
+
+
+def _outcome(realtime, lockstep):
+    from .analysis import compare
+    ratios = compare(lockstep, realtime)
+    return {
+        'split_blow': _split_blow(realtime), 'lockstep_split_blow': _split_blow(lockstep),
+        'blows': len(realtime.events.blows), 'lockstep_blows': len(lockstep.events.blows),
+        # realtime / lock-step RMS error per phase, chiseling axis.
+        'phase_error_ratio': ratios,
+        'largest_phase_error_change_percent': max(
+            (100.0 * abs(r - 1.0) for phase in ratios.values() for r in phase.values()
+             if r is not None), default=None),
+    }
+
+
+def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, shape,
+                   summarize):
+    """One floor, one realtime and one lock-step run; return their figures.
+
+    ``summarize`` is the CLI's ``run_and_summarize`` (runs the graph, reads
+    the bag back).
+    """
+    from .graph import run_floor
+
+    extra = None
+    if period_s is not None:
+        extra = {node: {'control_period_s': period_s} for node in
+                 ('force_sensor', 'virtual_model', 'admittance', 'drive_sim')}
+    busy = _start_load(load)
+    try:
+        floor = run_floor(duration_s, out_dir / 'floor', period_s=period_s or 0.001)
+        rt, rt_analysis, timing = summarize(config, scenario, 'two_dof', 'realtime',
+                                            out_dir / 'realtime', duration_s, shape=shape,
+                                            extra_params=extra)
+    finally:
+        _stop_load(busy)
+    ls, ls_analysis, _ = summarize(config, scenario, 'two_dof', 'lockstep',
+                                   out_dir / 'lockstep', duration_s, extra_params=extra)
+    realtime = _realtime_figures(rt, timing)
+    realtime['control_period_s'] = period_s or 0.001
+    realtime['outcome'] = _outcome(rt_analysis, ls_analysis)
+    return {
+        'realtime': realtime,
+        'floor': _floor_figures(floor),
+        'lockstep': {'steps': ls.num_samples, 'stepping_s': ls.run_time_s,
+                     'steps_per_s': ls.num_samples / ls.run_time_s if ls.run_time_s else None,
+                     'cpu_s_per_process': dict(ls.steady_cpu_s)},
+    }
+
+
+def _median(values):
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else None
+
+
+def median_figures(runs):
+    """Medians over runs of every numeric figure (same nested keys as one run)."""
+    def merge(items):
+        first = items[0]
+        if isinstance(first, dict):
+            keys = dict.fromkeys(k for item in items for k in item)
+            return {k: merge([item.get(k) for item in items if item is not None])
+                    for k in keys}
+        if isinstance(first, bool) or not isinstance(first, (int, float)):
+            return first
+        return _median(items)
+    return {key: merge([run[key] for run in runs]) for key in ('realtime', 'floor', 'lockstep')}
+
+
+def _fmt(value, digits=3):
+    return '-' if value is None else f'{value:.{digits}f}'
+
+
+def format_bench(figures):
+    """Return the bench table as text."""
+    rt, fl, lk = figures['realtime'], figures['floor'], figures['lockstep']
+    settings = figures.get('settings', {})
+    lines = [f"chisel bench: median of {settings.get('repeat', 1)} runs of"
+             f" {settings.get('duration_s', 0):g} s, {settings.get('shape', '')} shape,"
+             f" control period {rt.get('control_period_s', 0.001) * 1e3:g} ms,"
+             f" {settings.get('load', 0)} busy background processes",
+             f"{'figure':34s} {'target':>10s} {'realtime':>10s} {'floor':>10s} {'ratio':>7s}"]
+    rows = [('sensor sample -> command applied p50 [ms]', 'latency_p50_ms'),
+            ('p99 [ms]', 'latency_p99_ms'), ('p99.9 [ms]', 'latency_p99.9_ms'),
+            ('max [ms]', 'latency_max_ms'), ('stale cycles [%]', 'stale_percent'),
+            ('lost samples', 'lost_samples'), ('late timer ticks [%]', 'late_tick_percent'),
+            ('CPU [cores]', 'cpu_cores')]
+    for label, key in rows:
+        target = TARGETS.get(key, (None, ''))[1]
+        a, b = rt.get(key), fl.get(key)
+        ratio = a / b if a is not None and b else None
+        lines.append(f'{label:34s} {target:>10s} {_fmt(a):>10s} {_fmt(b):>10s}'
+                     f' {_fmt(ratio, 2):>7s}')
+    cpu = ', '.join(f'{n} {c:.2f}' for n, c in (rt.get('cpu_s_per_process') or {}).items())
+    lines.append(f'  realtime CPU s per process over {_fmt(rt.get("wall_s"), 2)} s: {cpu}')
+    out = rt.get('outcome') or {}
+    lines.append(f"outcome: realtime split on blow {out.get('split_blow')} of"
+                 f" {out.get('blows')}, lock-step on blow {out.get('lockstep_split_blow')} of"
+                 f" {out.get('lockstep_blows')}; largest per-phase RMS error change vs"
+                 f" lock-step {_fmt(out.get('largest_phase_error_change_percent'), 1)} %")
+    for phase, r in (out.get('phase_error_ratio') or {}).items():
+        lines.append(f"  {phase:12s} position {_fmt(r.get('position_rms_ratio'))}"
+                     f"  velocity {_fmt(r.get('velocity_rms_ratio'))}  (realtime / lock-step)")
+    lines.append(f"lock-step: {lk.get('steps')} steps in {_fmt(lk.get('stepping_s'), 2)} s,"
+                 f" {_fmt(lk.get('steps_per_s'), 0)} steps/s (target >= 2000; real time is"
+                 f" {1.0 / rt.get('control_period_s', 0.001):.0f})")
+    return '\n'.join(lines)
