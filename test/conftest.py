@@ -25,6 +25,7 @@ EXECUTABLES = {
     'admittance': ('chisel_admittance', 'admittance'),
     'drive_sim': ('chisel_drive_sim', 'drive_sim'),
     'recorder': ('chisel_bringup', 'recorder'),
+    'container': ('chisel_bringup', 'container'),
 }
 
 

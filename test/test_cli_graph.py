@@ -29,14 +29,24 @@ def test_graph_refuses_a_missing_scenario(tmp_path):
     assert result.stderr.strip().count('\n') == 0 and 'nope.yaml' in result.stderr
 
 
-def test_bench_reports_every_figure(tmp_path):
+def test_bench_reports_realtime_beside_its_floor(tmp_path):
     result = _chisel('bench', '--config', str(CONFIG), '--scenario', str(SCENARIO),
-                     '--duration', '2.0', '--json', '--out', str(tmp_path / 'b'))
+                     '--duration', '2.0', '--repeat', '1', '--json', '--out', str(tmp_path / 'b'))
     assert result.returncode == 0, result.stderr
     figures = json.loads(result.stdout)
-    rt, lk = figures['realtime'], figures['lockstep']
-    assert rt['sensor_samples'] >= 1500
-    assert set(rt['latency_s']) == {'p50', 'p99', 'p99.9', 'max'}
-    assert set(rt['cpu_s']) == {'force_sensor', 'virtual_model', 'admittance', 'drive_sim',
-                                'recorder'}
-    assert lk['steps'] == 7500 and lk['steps_per_s'] > 0
+    rt, floor, lk = figures['realtime'], figures['floor'], figures['lockstep']
+    # The floor carries the realtime figures' keys (the outcome is the graph's own).
+    assert set(floor) == set(rt) - {'outcome', 'control_period_s'}
+    assert rt['sensor_samples'] >= 1500 and floor['sensor_samples'] >= 1500
+    for run in (rt, floor):
+        assert run['latency_p50_ms'] <= run['latency_p99_ms'] <= run['latency_max_ms']
+        assert run['cpu_cores'] > 0
+    assert set(rt['cpu_s_per_process']) == {'container'}
+    assert lk['steps'] == 2000 and lk['steps_per_s'] > 0
+    assert len(figures['runs']) == 1 and figures['settings']['shape'] == 'container'
+
+
+def test_bench_refuses_bad_options(tmp_path):
+    result = _chisel('bench', '--repeat', '0', '--out', str(tmp_path / 'b'))
+    assert result.returncode == 2 and result.stderr.strip() == \
+        'chisel bench: error: --repeat: must be >= 1, got 0'

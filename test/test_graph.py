@@ -48,12 +48,14 @@ def _simulate(controller):
     return Simulation(config).run(scenario.samples(dt)), scenario.duration_s
 
 
-@pytest.mark.parametrize('controller', ['two_dof', 'conventional'])
-def test_lockstep_equals_simulator(controller, tmp_path):
+@pytest.mark.parametrize('controller, shape', [('two_dof', 'container'),
+                                               ('conventional', 'container'),
+                                               ('two_dof', 'processes')])
+def test_lockstep_equals_simulator(controller, shape, tmp_path):
     from chisel_bringup.graph import run_graph
     from chisel_bringup.run_data import read_run
     result = run_graph(CONFIG, SCENARIO, controller, 'lockstep', tmp_path / 'run',
-                       timeout_s=90.0)
+                       timeout_s=90.0, shape=shape)
     sim, duration_s = _simulate(controller)
     run = read_run(result.bag_dir)
     assert run.num_samples == sim.num_samples
@@ -63,12 +65,26 @@ def test_lockstep_equals_simulator(controller, tmp_path):
         err = np.max(np.abs(got.astype(float) - expected.astype(float)))
         assert err <= 1e-12, f'{name}: max error {err}'
     assert run.split[-1]
-    rate = sim.num_samples / result.run_time_s
-    print(f'\nlockstep {controller}: {sim.num_samples} steps in {result.run_time_s:.2f} s'
-          f' ({rate:.0f} steps/s), whole run incl. start-up {result.wall_time_s:.2f} s,'
-          f' scenario {duration_s:.2f} s')
+    rate = sim.num_samples / result.run_time_s if result.run_time_s else float('nan')
+    print(f'\nlockstep {controller} ({shape}): {sim.num_samples} steps in'
+          f' {result.run_time_s:.2f} s ({rate:.0f} steps/s), whole run incl. start-up'
+          f' {result.wall_time_s:.2f} s, scenario {duration_s:.2f} s')
     assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
     # Speed is a benchmark figure (`chisel bench`), not a timed assertion.
+
+
+def test_lockstep_refuses_a_clock_the_sensor_cannot_follow(processes):
+    # Nodes by hand: /clock every 10th step needs the sensor to look 9 samples
+    # ahead; with 2 the ring would stall after the first clock.
+    lockstep = {'timing_mode': 'lockstep', 'use_sim_time': True}
+    processes.start('force_sensor', overrides=dict(lockstep, lookahead_samples=2))
+    drive = processes.start('drive_sim', overrides=dict(
+        lockstep, clock_every_steps=10, start_barrier='none', settle_s=0.2))
+    _, err = drive.communicate(timeout=30)
+    assert drive.returncode == 2, err
+    assert err.strip().splitlines()[-1] == (
+        "drive_sim: parameter 'clock_every_steps' (10) needs the force sensor's"
+        ' lookahead_samples >= 9, it is 2: lock-step would stall at the first /clock')
 
 
 class _Recorder:
@@ -200,21 +216,32 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
     assert delay < 0.020
 
 
-def test_realtime_run_splits_tissue(tmp_path):
+def test_realtime_run_splits_tissue_like_the_simulator(tmp_path):
+    from chisel_bringup.analysis import analyze, compare
+    from chisel_bringup.bench import _split_blow
     from chisel_bringup.graph import run_graph, summarize
     from chisel_bringup.run_data import read_run
     result = run_graph(CONFIG, SCENARIO, 'two_dof', 'realtime', tmp_path / 'rt',
                        timeout_s=60.0)
     stats = summarize(result.bag_dir)
-    for topic in topics.GRAPH_TOPICS:
-        assert topic in stats, topic
     rates = {t: round(stats[t]['rate_hz']) for t in topics.GRAPH_TOPICS}
     print(f'\nrealtime achieved rates [Hz]: {rates}')
-    run = read_run(result.bag_dir)
     assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
     for topic in topics.GRAPH_TOPICS:
         assert stats[topic]['count'] > 0.5 * result.num_samples, (topic, stats[topic])
-    assert run.split.any(), 'the tissue did not split in the realtime run'
+    realtime = analyze(read_run(result.bag_dir))
+    sim, _ = _simulate('two_dof')
+    reference = analyze(sim)
+    # The outcome is the simulator's: the same blows, the split on the same one.
+    assert len(realtime.events.blows) == len(reference.events.blows)
+    assert _split_blow(realtime) == _split_blow(reference) is not None
+    ratios = compare(reference, realtime)
+    print('realtime / simulator RMS error per phase:', {
+        p: round(r['position_rms_ratio'], 3) for p, r in ratios.items()})
+    # `chisel bench` reports the figure (within a few % here); the test keeps a
+    # wide margin for a loaded, slower machine.
+    for phase, r in ratios.items():
+        assert 0.6 < r['position_rms_ratio'] < 1.5, (phase, r)
 
 
 @pytest.mark.parametrize('shape, process', [('processes', 'admittance'),

@@ -24,7 +24,7 @@ from rclpy.node import Node
 
 from chisel_common import ros, topics
 from chisel_common.messages import message_class
-from chisel_common.params import ParamSpec
+from chisel_common.params import ParamSpec, graph_parameters
 
 from .bag import DEFAULT_CHUNK_SIZE, BagWriter
 
@@ -44,14 +44,15 @@ FLUSH_INTERVAL_S = 1.0
 
 __all__ = ['RecorderNode', 'main']
 
-RECORDER_PARAMETERS = (
+RECORDER_PARAMETERS = graph_parameters(
+    "The graph's control period [s]; the recorder does not use it (declared so that the"
+    " parameter file's /** section fits every node).",
+    'QoS of the graph to match (lock-step: reliable keep-all, /clock recorded).') + (
     ParamSpec('output_dir', 'bag', 'Bag directory to create (must not exist or be empty).',
               read_only=True),
     ParamSpec('topics', '',
               'Comma-separated topics to record; empty: the six graph topics, /diagnostics'
               ' and, in lockstep, /clock.', read_only=True),
-    ParamSpec('timing_mode', 'realtime', 'QoS of the graph to match.',
-              choices=('realtime', 'lockstep'), read_only=True),
     ParamSpec('stop_after_cycles', 0,
               'Finalize and exit once every signal topic (lockstep) or the wrench topic'
               ' (realtime, then after stop_linger_s) has this many messages; 0: never.',

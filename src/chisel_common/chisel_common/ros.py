@@ -779,7 +779,8 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     A node process (:func:`main`) runs one; the container
     (``chisel_bringup.container``) runs the whole graph, as a ROS 2 component
     container does. The run ends on a signal, or when any node sets
-    ``done = True``.
+    ``done = True``; a node that also sets ``fatal`` to a one-line reason
+    makes the process print it and exit with code 2.
 
     Parameters
     ----------
@@ -840,6 +841,7 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         # handlers run.
         loop.spin(executor, lambda: not stop and rclpy.ok()
                   and not any(getattr(n, 'done', False) for n in nodes))
+
     except StartupError as exc:
         print(str(exc), file=sys.stderr, flush=True)
         code = 2
@@ -863,6 +865,12 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
                 node.destroy_node()
         rclpy.try_shutdown()
         _LOOP = None
+        fatal = [n.fatal for n in nodes if getattr(n, 'fatal', None)]
+        if fatal:
+            # A node found at run time that it cannot go on: its one-line
+            # reason is the last thing the process prints.
+            print('\n'.join(fatal), file=sys.stderr, flush=True)
+            code = 2
         for s, handler in previous.items():
             signal.signal(s, handler)
     return code

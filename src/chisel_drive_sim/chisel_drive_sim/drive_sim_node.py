@@ -20,6 +20,7 @@ lockstep
 """
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
@@ -89,6 +90,7 @@ class DriveSimNode(Node):
                 raise ros.StartupError(f'drive_sim: {exc}') from None
             self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos)
             self.barrier = ros.GraphBarrier(self, ends, p['settle_s'])
+            self._lookahead = self._lookahead_request = None
             self.started = False
             self._wait_timer = self.create_timer(0.02, self._try_start, clock=_steady())
         else:
@@ -170,10 +172,53 @@ class DriveSimNode(Node):
             return
         if not self.barrier.ready():
             return
+        if not self._lookahead_checked():
+            return
         self.started = True
         self._wait_timer.cancel()
         self.get_logger().info('lockstep: graph matched, starting the clock')
         self._publish_step()
+
+    def _lookahead_checked(self):
+        """Check the sensor can send far enough ahead for a decimated /clock.
+
+        The sensor publishes sample ``k`` once /clock reaches ``k -
+        lookahead_samples``; with /clock at every ``n``-th step the ring needs
+        ``n <= lookahead_samples + 1`` or it stalls after the first clock. The
+        nodes may be started by hand with any files, so the drive asks the
+        sensor (its parameter service) before starting the clock. A bad
+        combination ends the drive with a one-line error (``fatal``).
+        """
+        n = self.params.values['clock_every_steps']
+        if n == 1 or self._lookahead is not None:
+            return True
+        from rcl_interfaces.srv import GetParameters
+        if self._lookahead_request is None:
+            self._lookahead_client = self.create_client(
+                GetParameters, f'{ros.NAMESPACE}/force_sensor/get_parameters')
+            self._lookahead_asked_at = time.monotonic()
+            self._lookahead_request = False
+        if self._lookahead_request is False:
+            if self._lookahead_client.service_is_ready():
+                self._lookahead_request = self._lookahead_client.call_async(
+                    GetParameters.Request(names=['lookahead_samples']))
+            elif time.monotonic() - self._lookahead_asked_at > 5.0:
+                self.get_logger().warning('lockstep: no force_sensor parameter service; cannot'
+                                          ' check lookahead_samples against clock_every_steps')
+                self._lookahead = -1
+                return True
+            return False
+        if not self._lookahead_request.done():
+            return False
+        values = self._lookahead_request.result().values
+        self._lookahead = values[0].integer_value if values else -1
+        if 0 <= self._lookahead < n - 1:
+            self.fatal = (f"drive_sim: parameter 'clock_every_steps' ({n}) needs the force"
+                          f" sensor's lookahead_samples >= {n - 1}, it is {self._lookahead}:"
+                          ' lock-step would stall at the first /clock')
+            self.done = True
+            return False
+        return True
 
     def _publish_step(self):
         t_ns = self.k * self.dt_ns

@@ -106,3 +106,41 @@ def test_stops_on_its_own_with_zero_command():
 def test_constructor_names_the_bad_argument(kw, message):
     with pytest.raises(ValueError, match=message):
         make(**kw)
+
+
+def test_advance_over_any_span_matches_the_eq8_solution():
+    # A command applied the moment it arrives (realtime): the plant runs
+    # 0.37 ms on the old command, then the rest on the new one.
+    drive = make()
+    tau = 0.37e-3
+    drive.advance(np.full(3, 0.2), tau)
+    np.testing.assert_allclose(drive.velocity, 0.2 * step_velocity(tau, T_M, 1.0), rtol=1e-12)
+    np.testing.assert_allclose(drive.position, 0.2 * step_position(tau, T_M, 1.0), rtol=1e-12)
+    # Then a new command from that state: superposition of the two steps.
+    drive.advance(np.full(3, -0.1), DT - tau)
+    v = 0.2 * step_velocity(DT, T_M, 1.0) - 0.3 * step_velocity(DT - tau, T_M, 1.0)
+    x = 0.2 * step_position(DT, T_M, 1.0) - 0.3 * step_position(DT - tau, T_M, 1.0)
+    np.testing.assert_allclose(drive.velocity, v, rtol=1e-9)
+    np.testing.assert_allclose(drive.position, x, rtol=1e-9, atol=1e-15)
+
+
+def test_advance_by_one_period_is_step_and_split_periods_compose():
+    a, b, c = make(), make(), make()
+    for k in range(50):
+        u = np.full(3, 0.3 * np.sin(0.1 * k))
+        a.step(u)
+        b.advance(u, DT)
+        c.advance(u, 0.4e-3)
+        c.advance(u, 0.6e-3)
+    np.testing.assert_array_equal(a.position, b.position)
+    np.testing.assert_allclose(c.position, a.position, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(c.velocity, a.velocity, rtol=1e-10, atol=1e-15)
+
+
+def test_advance_keeps_the_limits_and_rejects_negative_spans():
+    drive = make(travel_max_m=0.001)
+    drive.advance([10.0, np.nan, 0.0], 0.01)
+    assert drive.position[0] == 0.001 and drive.velocity[0] <= 0.0  # at the hard stop
+    assert drive.position[1] == 0.0  # NaN applied as zero
+    with pytest.raises(ValueError, match='duration_s'):
+        drive.advance([0.0, 0.0, 0.0], -1e-3)

@@ -1,0 +1,36 @@
+"""The admittance node in this process (a real rclpy context, no graph needed)."""
+
+import os
+import random
+
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+
+
+@pytest.fixture
+def node():
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    from chisel_admittance.admittance_node import AdmittanceNode
+    rclpy.init(args=['--ros-args', '-p', 'timing_mode:=realtime'])
+    n = AdmittanceNode()
+    try:
+        yield n
+    finally:
+        n.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_watchdog_check_follows_a_live_timeout_change(node):
+    # Checked twice per timeout: 5 ms -> every 2.5 ms.
+    assert node._watchdog_timer.timer_period_ns == 2_500_000
+    result = node.set_parameters([Parameter('watchdog.timeout_s', value=0.002)])[0]
+    assert result.successful, result.reason
+    assert node._watchdog_timer.timer_period_ns == 1_000_000
+
+
+def test_a_rejected_timeout_leaves_the_check_alone(node):
+    result = node.set_parameters([Parameter('watchdog.timeout_s', value=-1.0)])[0]
+    assert not result.successful
+    assert node._watchdog_timer.timer_period_ns == 2_500_000

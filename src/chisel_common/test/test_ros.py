@@ -1,0 +1,110 @@
+"""chisel_common.ros: latency statistics, the control loop, the rclpy glue's guards."""
+
+import numpy as np
+import pytest
+
+from chisel_common import ros
+
+
+def _nearest_rank(values, q):
+    v = np.sort(values)
+    return v[max(1, int(np.ceil(q * v.size))) - 1]
+
+
+@pytest.mark.parametrize('scale', [3e-4, 8e-3])  # mostly in the histogram / many beyond it
+def test_latency_percentiles_match_nearest_rank_within_a_bin(scale):
+    values = np.random.default_rng(3).exponential(scale, 20_000)
+    stats = ros.LatencyStats(range_s=0.02, bin_s=2e-6)
+    for v in values:
+        stats.add(float(v))
+    summary = stats.summary()
+    assert stats.count == values.size
+    assert summary['max'] == values.max()
+    for key, q in (('p50', 0.5), ('p99', 0.99), ('p99.9', 0.999)):
+        exact = _nearest_rank(values, q)
+        # Inside the histogram the bin's upper edge: at most one bin above.
+        assert exact <= summary[key] <= exact + 2e-6, key
+
+
+def test_latency_stats_empty_and_negative():
+    stats = ros.LatencyStats()
+    assert stats.summary() == {}
+    stats.add(-1e-6)  # a clock step backwards counts as zero latency
+    assert stats.summary()['p50'] <= 2e-6
+
+
+class _Executor:
+    """Stands in for the EventsExecutor: spin_once advances the fake clock."""
+
+    def __init__(self, clock):
+        self.clock = clock
+        self.waits = []
+
+    def spin_once(self, timeout_sec):
+        self.waits.append(timeout_sec)
+        self.clock[0] += max(int(timeout_sec * 1e9), 10_000)
+
+
+def test_control_loop_fires_aligned_deadlines_in_order():
+    clock = [5_250_000]
+    loop = ros.ControlLoop(clock_ns=lambda: clock[0])
+    calls = []
+    loop.create_timer(0.001, lambda: calls.append(('sensor', clock[0])), order=1)
+    loop.create_timer(0.001, lambda: calls.append(('drive', clock[0])), order=0)
+    ticks = iter(range(12))
+    loop.spin(_Executor(clock), lambda: next(ticks, None) is not None)
+    # Deadlines are multiples of the period; the drive (order 0) first, both in
+    # the same wake-up.
+    names = [n for n, _ in calls]
+    assert names[:4] == ['drive', 'sensor', 'drive', 'sensor']
+    times = [t for _, t in calls]
+    assert times[0] == times[1] and times[0] % 1_000_000 == 0
+    assert times[2] - times[0] == 1_000_000
+
+
+def test_control_loop_runs_idle_work_before_the_deadline_only():
+    clock = [0]
+    loop = ros.ControlLoop(clock_ns=lambda: clock[0])
+    loop.create_timer(0.001, lambda: None)
+    budgets = []
+
+    def work(until_ns):
+        budgets.append(until_ns - clock[0])
+        return False
+    loop.add_idle_work(work)
+    ticks = iter(range(6))
+    loop.spin(_Executor(clock), lambda: next(ticks, None) is not None)
+    assert budgets and all(b <= 1_000_000 - ros.ControlLoop.IDLE_MARGIN_NS for b in budgets)
+
+
+def test_loop_timer_period_can_change():
+    loop = ros.ControlLoop(clock_ns=lambda: 0)
+    timer = loop.create_timer(0.0025, lambda: None)
+    timer.timer_period_ns = 1_000_000
+    assert timer.timer_period_ns == 1_000_000 and timer.deadline_ns is None
+
+
+class _NodeWithoutOverrides:
+    def get_name(self):
+        return 'virtual_model'
+
+
+def test_missing_private_overrides_is_a_loud_startup_error():
+    with pytest.raises(ros.StartupError, match='_parameter_overrides'):
+        ros.parameter_overrides(_NodeWithoutOverrides())
+
+
+def test_realtime_scheduling_off_says_so():
+    assert 'normal scheduling' in ros.realtime_scheduling(0)
+
+
+def test_realtime_scheduling_rejects_a_bad_environment(monkeypatch):
+    monkeypatch.setenv('CHISEL_RT_PRIORITY', 'high')
+    assert 'must be an integer' in ros.realtime_scheduling()
+
+
+def test_endpoints_round_trip():
+    ends = ros.graph_endpoints(recorder=True, lockstep=False)
+    assert ros.parse_endpoints(ros.format_endpoints(ends)) == ends
+    with pytest.raises(ValueError, match='start_barrier'):
+        ros.parse_endpoints('/a=1')
