@@ -1,4 +1,4 @@
-"""Loop timing of a graph run, from what its bag holds (SPEC sections 8, 9).
+"""Loop timing of a graph run, from what its bag holds (docs/analysis.md, "Loop timing").
 
 The nodes publish their health on ``/diagnostics`` (cycles, stale cycles,
 watchdog trips, missed timer ticks, latency percentiles); the recorder keeps it
@@ -70,19 +70,20 @@ def _last_statuses(bag_path):
 
 
 def _stamps(bag_path, names):
-    """Header stamps per topic (every signal message has a header)."""
-    from builtin_interfaces.msg import Time
-    from rclpy.serialization import deserialize_message
+    """Header stamps per topic (every signal message has a header).
 
-    from chisel_common.messages import ns_from_stamp
+    Raises
+    ------
+    ValueError
+        If a message is too short to hold a header stamp.
+    """
+    from chisel_common.wire import stamp_ns
 
     from .bag import read_messages
 
     out = {n: set() for n in names}
     for rec in read_messages(bag_path, topics=list(names)):
-        # The header stamp leads every message: CDR header (4 bytes), then
-        # builtin_interfaces/Time; decode just that.
-        out[rec.topic].add(ns_from_stamp(deserialize_message(rec.data[:12], Time)))
+        out[rec.topic].add(stamp_ns(rec.data))
     return out
 
 

@@ -20,32 +20,12 @@ Decoding the message bytes is the caller's business (``rclpy.serialization``).
 
 import heapq
 from pathlib import Path
-import struct
 
 from mcap.reader import make_reader
 
+from .wire import stamp_ns as header_stamp_ns
+
 __all__ = ['header_stamp_ns', 'iter_topic_messages', 'messages_by_stamp']
-
-_NS = 1_000_000_000
-
-
-def header_stamp_ns(data):
-    """Return the header stamp, in integer ns, of a CDR message that starts with a Header.
-
-    ``std_msgs/Header`` comes first in ``WrenchStamped`` and ``JointState``:
-    after the 4-byte encapsulation header, ``int32 sec`` and ``uint32 nanosec``.
-
-    Raises
-    ------
-    ValueError
-        If the buffer is shorter than a stamp or its encapsulation is unknown.
-    """
-    if len(data) < 12:
-        raise ValueError(f'CDR buffer of {len(data)} bytes is too short for a header stamp')
-    if data[0] != 0 or data[1] not in (0, 1):
-        raise ValueError(f'unknown CDR encapsulation {bytes(data[:2]).hex()}')
-    sec, nanosec = struct.unpack('<iI' if data[1] else '>iI', bytes(data[4:12]))
-    return sec * _NS + nanosec
 
 
 def _mcap_files(path):

@@ -6,17 +6,18 @@
   set; a failure rejects the change and the old value stays);
 * QoS profiles of the two timing modes;
 * the start barrier of a graph (every endpoint discovered, then a settle delay);
-* :func:`main`, the ``demo_nodes_py`` main() pattern with a clean SIGINT/SIGTERM
-  shutdown for the executor chosen here.
+* :func:`run_nodes` / :func:`main`, the ``demo_nodes_py`` main() pattern for
+  one node or the whole graph in one process, with a clean SIGINT/SIGTERM
+  shutdown, the process's :class:`ControlLoop` (timers on the executor's
+  thread, idle work between cycles) and SCHED_FIFO in realtime mode.
 
-Executor decision (measured on the 2-core machine, SPEC section 7): the
-``rclpy.experimental.EventsExecutor`` runs the lock-step ring about twice as
-fast as the ``SingleThreadedExecutor``, but its ``spin()`` holds the GIL inside
-C++ and neither rclpy's signal handlers nor Python's ever get to run: the
-process hangs on SIGINT and on SIGTERM. ``spin_until_future_complete(f,
-timeout)`` returns to Python after the timeout, so :func:`main` spins in such a
-loop (on a future that never completes) with Python signal handlers that end
-it; shutdown then takes at most one timeout (0.1 s). Set
+Executor decision (measured on the 2-core machine, docs/graph.md "Executor
+and shutdown"): the ``rclpy.experimental.EventsExecutor`` runs the lock-step
+ring about twice as fast as the ``SingleThreadedExecutor``, but its
+``spin()`` holds the GIL inside C++ and neither rclpy's signal handlers nor
+Python's ever get to run: the process hangs on SIGINT and on SIGTERM. Its
+``spin_once(timeout)`` returns to Python, so :class:`ControlLoop` spins it with
+Python signal handlers that end the loop; shutdown takes at most 0.1 s. Set
 ``CHISEL_EXECUTOR=single`` to use the ``SingleThreadedExecutor`` instead.
 
 QoS decision:
@@ -27,7 +28,8 @@ QoS decision:
   sample is almost never retransmitted, so reliability costs latency only in
   the rare case where it saves a sample; the depth covers a recorder that
   falls 100 ms behind without ever blocking the 1 kHz publishers (keep-last
-  never blocks the writer). Best effort would save ~100 us a hop (SPEC 7) but
+  never blocks the writer). Best effort would save ~100 us a hop between
+  processes (docs/graph.md) but
   a lost command or wrench is a stale cycle and a gap in the recording.
 """
 

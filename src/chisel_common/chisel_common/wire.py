@@ -31,6 +31,7 @@ __all__ = [
 _NS = 1_000_000_000
 _HEADER = b'\x00\x01\x00\x00'  # CDR little endian, no options
 _STAMP = struct.Struct('<iI')
+_STAMP_BE = struct.Struct('>iI')
 _U32 = struct.Struct('<I')
 
 
@@ -39,10 +40,21 @@ class CdrError(ValueError):
 
 
 def stamp_ns(data):
-    """Integer nanoseconds of the header stamp that leads every stamped message."""
+    """Return the header stamp [ns] that leads every stamped message (either endianness).
+
+    ``std_msgs/Header`` comes first in ``WrenchStamped`` and ``JointState``:
+    after the 4-byte encapsulation header, ``int32 sec`` and ``uint32 nanosec``.
+
+    Raises
+    ------
+    CdrError
+        If the buffer is shorter than a stamp or its encapsulation is unknown.
+    """
     if len(data) < 12:
-        raise CdrError(f'CDR buffer of {len(data)} bytes holds no header stamp')
-    sec, nanosec = _STAMP.unpack_from(data, 4)
+        raise CdrError(f'CDR buffer of {len(data)} bytes is too short for a header stamp')
+    if data[0] != 0 or data[1] not in (0, 1):
+        raise CdrError(f'unknown CDR encapsulation {bytes(data[:2]).hex()}')
+    sec, nanosec = (_STAMP if data[1] else _STAMP_BE).unpack_from(data, 4)
     return sec * _NS + nanosec
 
 
