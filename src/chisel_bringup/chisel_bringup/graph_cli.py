@@ -13,8 +13,8 @@ __all__ = ['register']
 
 def register(sub):
     """Add ``graph`` and ``bench`` to the ``chisel`` parser's subparsers."""
-    p = sub.add_parser('graph', help='run the four nodes and the recorder as processes,'
-                       ' write a bag, print the summary')
+    p = sub.add_parser('graph', help='run the four nodes and the recorder (one container'
+                       ' process, or one process each), write a bag, print the summary')
     p.add_argument('--config', default='config/chisel.yaml')
     p.add_argument('--scenario', default='config/scenarios/default.yaml')
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
@@ -25,6 +25,9 @@ def register(sub):
                    help='run only S seconds of the scenario')
     p.add_argument('--force-bag', default=None, metavar='BAG',
                    help="operator replay: the sensor publishes this bag's recorded wrench")
+    p.add_argument('--shape', choices=SHAPES, default='container',
+                   help='one container process for the graph, or one process per node'
+                   ' (default %(default)s)')
     p.set_defaults(func=cmd_graph)
 
     p = sub.add_parser('bench', help='timing figures: the realtime graph with the recorder'
@@ -87,7 +90,7 @@ def cmd_graph(args):
         run_dir = out / controller if len(controllers) > 1 else out
         result, analysis, timing = run_and_summarize(args.config, args.scenario, controller,
                                                      args.mode, run_dir, args.duration,
-                                                     args.force_bag)
+                                                     args.force_bag, shape=args.shape)
         analyses[controller] = analysis
         print(f'== chisel graph --mode {args.mode} --controller {controller}: bag'
               f' {result.bag_dir}')

@@ -564,11 +564,17 @@ class ControlLoop:
 
     Idle work (the recorder's disk writes) runs on the same thread when no
     subscription callback is ready, and stops before the next deadline: no
-    second Python thread competes for the GIL with the control loop.
+    second Python thread competes for the GIL with the control loop. The
+    thread wakes :attr:`WAKE_EARLY_NS` before a deadline and polls until it.
     """
 
     #: Idle work stops this long before the next timer deadline [ns].
     IDLE_MARGIN_NS = 100_000
+    #: The thread sleeps until this long before a deadline, then polls the
+    #: executor until the deadline [ns]: a halted virtual CPU wakes 60-100 us
+    #: late (measured), polling the last 150 us costs < 15 % of a core at 1 kHz
+    #: and halved the floor's median latency (docs/results.md).
+    WAKE_EARLY_NS = 150_000
     #: Without timers (lock-step), idle work gets this slice [ns] ...
     IDLE_SLICE_NS = 2_000_000
     #: ... at the latest after this many callbacks in a row.
@@ -643,8 +649,10 @@ class ControlLoop:
                     continue
             if not running():
                 return
-            wait = max_wait_s if nxt is None else (nxt - clock()) * 1e-9
-            executor.spin_once(timeout_sec=min(max(wait, 0.0), max_wait_s))
+            wait = max_wait_s if nxt is None else (nxt - clock() - self.WAKE_EARLY_NS) * 1e-9
+            if wait > 0.0:
+                executor.spin_once(timeout_sec=min(wait, max_wait_s))
+            # else: poll (spin_once without waiting) until the deadline passes.
 
 
 _LOOP = None

@@ -51,8 +51,7 @@ def test_control_loop_fires_aligned_deadlines_in_order():
     calls = []
     loop.create_timer(0.001, lambda: calls.append(('sensor', clock[0])), order=1)
     loop.create_timer(0.001, lambda: calls.append(('drive', clock[0])), order=0)
-    ticks = iter(range(12))
-    loop.spin(_Executor(clock), lambda: next(ticks, None) is not None)
+    loop.spin(_Executor(clock), lambda: len(calls) < 6)
     # Deadlines are multiples of the period; the drive (order 0) first, both in
     # the same wake-up.
     names = [n for n, _ in calls]
@@ -72,9 +71,21 @@ def test_control_loop_runs_idle_work_before_the_deadline_only():
         budgets.append(until_ns - clock[0])
         return False
     loop.add_idle_work(work)
-    ticks = iter(range(6))
-    loop.spin(_Executor(clock), lambda: next(ticks, None) is not None)
+    loop.spin(_Executor(clock), lambda: clock[0] < 5_000_000)
     assert budgets and all(b <= 1_000_000 - ros.ControlLoop.IDLE_MARGIN_NS for b in budgets)
+
+
+def test_control_loop_sleeps_until_just_before_the_deadline():
+    clock = [100_000]
+    loop = ros.ControlLoop(clock_ns=lambda: clock[0])
+    fired = []
+    loop.create_timer(0.001, lambda: fired.append(clock[0]))
+    executor = _Executor(clock)
+    loop.spin(executor, lambda: len(fired) < 3)
+    sleeps = [w for w in executor.waits if w > 0.0]
+    # Each sleep ends WAKE_EARLY_NS before a deadline; the rest is polling.
+    assert sleeps and max(sleeps) <= (1_000_000 - ros.ControlLoop.WAKE_EARLY_NS) * 1e-9
+    assert all(t % 1_000_000 < 20_000 for t in fired)  # fired within a poll of it
 
 
 def test_loop_timer_period_can_change():
