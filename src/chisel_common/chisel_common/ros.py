@@ -758,7 +758,36 @@ def realtime_scheduling(priority=None):
         parts.append('memory locked')
     except (OSError, AttributeError) as exc:
         parts.append(f'memory not locked ({exc})')
+    parts.append(_hold_cpu_wakeup_latency())
     return ', '.join(parts)
+
+
+_CPU_LATENCY_FD = []
+
+
+def _hold_cpu_wakeup_latency():
+    """Ask the kernel for idle CPUs that wake at once, as long as this process runs.
+
+    Writing a latency to ``/dev/cpu_dma_latency`` (and keeping it open) is the
+    kernel's PM QoS request that cyclictest and tuned's latency-performance
+    profile make: idle CPUs then poll instead of halting. On this virtual
+    machine a halted virtual CPU woke 60 us to several ms late; holding 0 us
+    took the graph's median latency from ~0.42 to ~0.28 ms and its p99 from
+    ~1.2 to ~0.6 ms (docs/results.md). The cost: idle CPUs spin (the host sees
+    them busy); the process's own CPU time is unchanged. ``CHISEL_CPU_LATENCY_US``
+    sets the request (``off``: none).
+    """
+    setting = os.environ.get('CHISEL_CPU_LATENCY_US', '0')
+    if setting == 'off':
+        return 'CPU wake-up latency not requested'
+    try:
+        latency_us = int(setting)
+        fd = os.open('/dev/cpu_dma_latency', os.O_WRONLY)
+        os.write(fd, latency_us.to_bytes(4, sys.byteorder, signed=True))
+    except (OSError, ValueError) as exc:
+        return f'CPU wake-up latency not requested ({exc})'
+    _CPU_LATENCY_FD.append(fd)  # the request lasts while the file is open
+    return f'CPU wake-up latency {latency_us} us requested'
 
 
 def main(node_factory, args=None, name='node'):
