@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import CONFIG, EXECUTABLES, SCENARIO, spin_until
+from conftest import CONFIG, EXECUTABLES, SCENARIO, WORKSPACE, spin_until
 
 from chisel_common import topics
 from chisel_common.messages import ns_from_stamp
@@ -71,6 +71,29 @@ def test_lockstep_equals_simulator(controller, shape, tmp_path):
           f' {result.wall_time_s:.2f} s, scenario {duration_s:.2f} s')
     assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
     # Speed is a benchmark figure (`chisel bench`), not a timed assertion.
+
+
+@pytest.mark.parametrize('controller', ['two_dof', 'conventional'])
+def test_lockstep_with_a_hand_in_the_loop_equals_simulator(controller, tmp_path):
+    # The operator reacts to the drive: sample k comes from drive state k.
+    from chisel_bringup.config import load_config
+    from chisel_bringup.graph import run_graph
+    from chisel_bringup.run_data import read_run
+    from chisel_bringup.simulator import Simulation
+    from chisel_force_sensor.operator import load_operator
+    hand = WORKSPACE / 'config' / 'scenarios' / 'hand_default.yaml'
+    config = load_config(CONFIG, overrides={'admittance': {'controller': controller}})
+    operator = load_operator(hand, config['drive_sim']['control_period_s'])
+    assert operator.closed_loop
+    sim = Simulation(config).run(operator)
+    result = run_graph(CONFIG, hand, controller, 'lockstep', tmp_path / 'run', timeout_s=90.0)
+    run = read_run(result.bag_dir)
+    assert run.num_samples == sim.num_samples
+    for name, expected in sim.arrays().items():
+        err = np.max(np.abs(run.arrays()[name].astype(float) - expected.astype(float)))
+        assert err <= 1e-12, f'{name}: max error {err}'
+    # The hand pushes harder where the drive lags: the force is not the script's.
+    assert np.ptp(run.wrench[:, 1]) > 1.0
 
 
 def test_lockstep_refuses_a_clock_the_sensor_cannot_follow(processes):

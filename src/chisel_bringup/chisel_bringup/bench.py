@@ -40,10 +40,17 @@ TARGETS = {
 _BUSY = 'while True:\n    pass\n'
 
 
+def _die_with_parent():
+    import ctypes
+    # PR_SET_PDEATHSIG: the busy process is killed when the bench goes, however
+    # it goes (a SIGTERM skips the bench's own clean-up).
+    ctypes.CDLL(None).prctl(1, signal.SIGKILL)
+
+
 def _start_load(n):
     """Start ``n`` busy processes at normal priority (a loaded machine)."""
-    return [subprocess.Popen([sys.executable, '-c', _BUSY], start_new_session=True)
-            for _ in range(n)]
+    return [subprocess.Popen([sys.executable, '-c', _BUSY], start_new_session=True,
+                             preexec_fn=_die_with_parent) for _ in range(n)]
 
 
 def _stop_load(procs):
@@ -162,11 +169,13 @@ def _median(values):
 def median_figures(runs):
     """Medians over runs of every numeric figure (same nested keys as one run)."""
     def merge(items):
+        items = [item for item in items if item is not None]
+        if not items:
+            return None
         first = items[0]
         if isinstance(first, dict):
             keys = dict.fromkeys(k for item in items for k in item)
-            return {k: merge([item.get(k) for item in items if item is not None])
-                    for k in keys}
+            return {k: merge([item.get(k) for item in items]) for k in keys}
         if isinstance(first, bool) or not isinstance(first, (int, float)):
             return first
         return _median(items)

@@ -189,7 +189,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     GraphError
         If a node exits before the end, or the run times out.
     """
-    from chisel_force_sensor.scenario import Scenario
+    from chisel_force_sensor.operator import load_operator
 
     if shape not in SHAPES:
         raise ValueError(f'shape must be one of {SHAPES}, got {shape!r}')
@@ -202,8 +202,8 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     bag_dir = out_dir / 'bag'
     config = load_config(config_path)
     dt_s = config['drive_sim']['control_period_s']
-    scenario = Scenario.from_yaml(scenario_path)
-    n = scenario.num_samples(dt_s)
+    scenario = load_operator(scenario_path, dt_s)  # scripted, or a hand in the loop
+    n = scenario.num_samples()
     if force_bag is not None:
         from chisel_common.topics import WRENCH
         from chisel_force_sensor.recorded import read_bag_wrenches

@@ -1,7 +1,9 @@
 """The ``force_sensor`` node: a simulated 6-axis sensor publishing ``WrenchStamped``.
 
 Sample ``k`` is the scenario's sample ``k`` (or the ``k``-th wrench recorded in
-a bag, ``source: bag``); it depends on ``k`` alone.
+a bag, ``source: bag``); it depends on ``k`` alone. An operator with a hand (a
+``hand:`` or ``mallet:`` section, docs/operators.md) closes the loop: sample ``k``
+comes from drive state ``k``, so the node subscribes to the drive's joint states.
 
 realtime
     A wall timer at the control rate. Sampling starts once the graph's
@@ -11,7 +13,10 @@ realtime
     (and counted), so the operator's script keeps real time and never drifts.
 lockstep
     Sample ``k`` is published, stamped ``t_k = k dt``, as soon as the drive's
-    ``/clock`` reaches step ``k - lookahead_samples``.
+    ``/clock`` reaches step ``k - lookahead_samples``; with a hand, when drive
+    state ``k`` arrives (exactly the simulator's order).
+realtime, with a hand
+    Each tick samples the operator with the newest drive state.
 """
 
 import numpy as np
@@ -19,16 +24,18 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
 from chisel_common.messages import ns_from_stamp
 from chisel_common.params import ParamSpec
 from chisel_common.sync import TickSchedule
-from chisel_common.wire import WrenchLayout
+from chisel_common.wire import JOINT_STATES, CdrError, WrenchLayout
 
 from .parameters import FORCE_SENSOR_PARAMETERS
 from .recorded import read_bag_wrenches
-from .scenario import Scenario, ScenarioError
+from .operator import load_operator
+from .scenario import ScenarioError
 
 __all__ = ['ForceSensorNode', 'main']
 
@@ -66,9 +73,13 @@ class ForceSensorNode(Node):
         self.dt_ns = int(round(self.dt_s * 1e9))
         self.frame_id = p['frame_id']
         self._layout = WrenchLayout(self.frame_id)
+        self.operator = None
         try:
             if p['source'] == 'scenario':
-                self.source = Scenario.from_yaml(p['scenario_file'])
+                operator = load_operator(p['scenario_file'], self.dt_s)
+                self.source = operator.scenario
+                if operator.closed_loop:
+                    self.operator = operator
             else:
                 if not p['bag_path']:
                     raise ValueError("parameter 'bag_path': must be set for source: bag")
@@ -81,7 +92,13 @@ class ForceSensorNode(Node):
         self.next_k = 0
         self.started = False
         self.schedule = TickSchedule(self.dt_ns)
+        self.bad_messages = 0
+        self._drive_state = None
+        if self.operator is not None:
+            ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_drive_state, sub_qos,
+                          raw=True)
         if self.mode == 'lockstep':
+            # Also with a hand: the graph's start barrier counts this subscription.
             ros.subscribe(self, Clock, topics.CLOCK, self._on_clock, sub_qos)
         else:
             try:
@@ -103,9 +120,30 @@ class ForceSensorNode(Node):
         return self.schedule.late_ticks
 
     def _publish(self, k, t_ns):
-        self.pub.publish(self._layout.encode(t_ns, self.source.sample(k, self.dt_s).tolist()))
+        if self.operator is None:
+            wrench = self.source.sample(k, self.dt_s)
+        else:
+            wrench = self.operator.sample(k, k * self.dt_s, *self._drive_state)
+        self.pub.publish(self._layout.encode(t_ns, wrench.tolist()))
+
+    def _on_drive_state(self, data):
+        try:
+            t_ns, x_d = JOINT_STATES.decode(data, 'position', topics.AXES)
+            _, v_d = JOINT_STATES.decode(data, 'velocity', topics.AXES)
+        except CdrError:
+            self.bad_messages += 1
+            return
+        self._drive_state = (x_d, v_d)
+        if self.mode == 'lockstep':
+            # Sample k from drive state k, in order, as the simulator takes it.
+            if t_ns == self.next_k * self.dt_ns:
+                self._publish(self.next_k, t_ns)
+                self.next_k += 1
+                self.started = True
 
     def _on_clock(self, msg):
+        if self.operator is not None:
+            return  # a hand's samples follow the drive's states instead
         step = ns_from_stamp(msg.clock) // self.dt_ns
         last = step + self.params.values['lookahead_samples']
         while self.next_k <= last:
@@ -115,7 +153,8 @@ class ForceSensorNode(Node):
 
     def _tick(self):
         if not self.started:
-            if not self.barrier.ready():
+            if not self.barrier.ready() or (self.operator is not None
+                                            and self._drive_state is None):
                 return
             self.started = True
             # Sample 0 at this timer call's deadline: later calls then land on
@@ -129,7 +168,8 @@ class ForceSensorNode(Node):
 
     def _health(self):
         values = {'mode': self.mode, 'samples': self.next_k,
-                  'scenario_samples': self.num_samples, 'missed_ticks': self.missed_ticks}
+                  'scenario_samples': self.num_samples, 'missed_ticks': self.missed_ticks,
+                  'closed_loop': self.operator is not None, 'bad_messages': self.bad_messages}
         level = DiagnosticStatus.OK if self.started else DiagnosticStatus.WARN
         return level, 'ok' if self.started else 'waiting to start', values
 

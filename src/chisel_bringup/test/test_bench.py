@@ -1,0 +1,22 @@
+"""Bench figures: medians over runs (the graph runs themselves are in test/)."""
+
+from chisel_bringup.bench import format_bench, median_figures
+
+
+def _run(p99, split, ratio):
+    return {'realtime': {'latency_p99_ms': p99, 'control_period_s': 0.001,
+                         'outcome': {'split_blow': split, 'phase_error_ratio': ratio}},
+            'floor': {'latency_p99_ms': p99 / 2}, 'lockstep': {'steps_per_s': 2000 + p99}}
+
+
+def test_medians_per_figure_with_missing_values():
+    runs = [_run(1.0, 3, {'run': {'position_rms_ratio': 1.0}}),
+            _run(3.0, None, {'run': {'position_rms_ratio': None}}),
+            _run(2.0, 3, None)]
+    m = median_figures(runs)
+    assert m['realtime']['latency_p99_ms'] == 2.0
+    assert m['floor']['latency_p99_ms'] == 1.0
+    assert m['realtime']['outcome']['split_blow'] == 3
+    assert m['realtime']['outcome']['phase_error_ratio'] == {'run': {'position_rms_ratio': 1.0}}
+    text = format_bench(dict(m, settings={'repeat': 3, 'duration_s': 10, 'shape': 'container'}))
+    assert 'p99 [ms]' in text and ' 2.000 ' in text and ' 2.00' in text  # value and ratio
