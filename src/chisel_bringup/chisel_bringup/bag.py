@@ -451,6 +451,59 @@ def _add_rosbag2_record(writer, metadata):
 # Writer
 # ---------------------------------------------------------------------------------------
 
+class _DeferredFile:
+    """A write-only file for a control loop: writes go to memory, ``drain`` does the I/O.
+
+    The MCAP writer writes and asks ``tell()`` as with a file; the bytes reach
+    the file only when another thread calls :meth:`drain` (the recorder's sync
+    thread, once a second, then ``fsync``): a ``write()`` into a page the
+    kernel is writing back can wait for the disk (measured: a 50 ms stall of
+    the loop once every few runs).
+    """
+
+    def __init__(self, raw):
+        self._raw = raw
+        self._pos = raw.tell()
+        self._chunks = []
+        self._swap = threading.Lock()
+        self._io = threading.Lock()
+
+    def write(self, data):
+        """Queue ``data``; return its length."""
+        data = bytes(data)
+        with self._swap:
+            self._chunks.append(data)
+            self._pos += len(data)
+        return len(data)
+
+    def tell(self):
+        """Return the position after everything written so far."""
+        return self._pos
+
+    def flush(self):
+        """Do nothing: the bytes reach the file in :meth:`drain`."""
+
+    def drain(self):
+        """Write everything queued to the file (in the calling thread)."""
+        with self._io:
+            with self._swap:
+                chunks, self._chunks = self._chunks, []
+            for data in chunks:
+                self._raw.write(data)
+            self._raw.flush()
+
+    def fileno(self):
+        """Return the file's descriptor."""
+        return self._raw.fileno()
+
+    def close(self):
+        """Drain, then close the file."""
+        try:
+            self.drain()
+        finally:
+            self._raw.close()
+
+
 class BagWriter:
     """Write a rosbag2 (Jazzy, MCAP storage) bag directory.
 
@@ -479,6 +532,12 @@ class BagWriter:
         ``rosbag2`` record at close (run facts: controller, scenario...), and
         as a ``chisel_custom_data`` metadata record right after the header, so
         that :func:`repair_bag` restores it after a crash.
+    deferred_io : bool, optional
+        Keep what is written in memory until :meth:`sync` (or :meth:`close`)
+        writes and fsyncs it, so that :meth:`write` and ``flush(sync=False)``
+        never touch the disk: for a writer on a control loop's thread with
+        :meth:`sync` on another (the recorder). ``flush_interval_s`` should
+        then be None.
 
     Raises
     ------
@@ -489,7 +548,7 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir, *, chunk_size=DEFAULT_CHUNK_SIZE, flush_interval_s=1.0,
-                 compression='zstd', custom_data=None):
+                 compression='zstd', custom_data=None, deferred_io=False):
         if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
             raise ValueError(f'chunk_size must be a positive int, got {chunk_size!r}')
         if flush_interval_s is not None and not (
@@ -527,6 +586,8 @@ class BagWriter:
             self._file = open(self._mcap_path, 'xb')
         except OSError as error:
             raise BagError(f'cannot create bag {self._mcap_path}: {error}') from error
+        if deferred_io:
+            self._file = _DeferredFile(self._file)
         try:
             self._writer = Writer(
                 self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression],
@@ -700,8 +761,15 @@ class BagWriter:
         """
         count = self._unsynced_count
         try:
+            drain = getattr(self._file, 'drain', None)
+            if drain is not None:
+                drain()
             os.fsync(self._file.fileno())
         except (OSError, ValueError) as error:  # ValueError: closed meanwhile
+            if isinstance(error, OSError):
+                # What reached the file is no longer what the writer counted
+                # on (offsets): the bag is repaired, not finalized.
+                self._failed = error
             raise BagError(f'cannot sync bag {self._mcap_path}: {error}') from error
         self._flushed_message_count = max(self._flushed_message_count, count)
 
@@ -732,6 +800,8 @@ class BagWriter:
                     _add_rosbag2_record(self._writer, metadata)
                     self._writer.finish()
                     self._file.flush()
+                    if isinstance(self._file, _DeferredFile):
+                        self._file.drain()
                     os.fsync(self._file.fileno())
                 except Exception as error:  # noqa: BLE001 - any failure leaves it unfinalized
                     first = (str(error).splitlines() or [''])[0]
@@ -763,6 +833,8 @@ class BagWriter:
     def _flush_locked(self, now):
         try:
             self._writer.flush()
+            if isinstance(self._file, _DeferredFile):
+                self._file.drain()
             os.fsync(self._file.fileno())
         except OSError as error:
             raise self._fail(error) from error

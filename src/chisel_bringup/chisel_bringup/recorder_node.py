@@ -9,9 +9,9 @@ SIGINT/SIGTERM, or by itself after ``stop_after_cycles`` cycles.
 Under :func:`chisel_common.ros.run_nodes` (its own process, or composed in
 the graph's container) the subscription callbacks only queue ``(topic, bytes,
 time)``; the MCAP work is the process's idle work, done on the executor's
-thread between control cycles and stopped before the next deadline, in 64 KiB
-chunks (a chunk closes in about 0.5 ms). Every second the chunk is closed and
-the file flushed there, and a small thread fsyncs it (``fsync`` releases the
+thread between control cycles and stopped before the next deadline, in 16 KiB
+chunks (a chunk closes in about 0.2 ms), into memory. Every second a small
+thread writes what was built to the file and fsyncs it (file I/O releases the
 GIL, so the control loop never waits for the disk). Built outside run_nodes
 (a test), it writes in the callback. docs/graph.md, "Where the recorder runs".
 """
@@ -96,7 +96,8 @@ class RecorderNode(Node):
             queued = ros.control_loop() is not None
             self.writer = BagWriter(p['output_dir'], custom_data=custom,
                                     chunk_size=IDLE_CHUNK_LIMIT if queued else DEFAULT_CHUNK_SIZE,
-                                    flush_interval_s=None if queued else 1.0)
+                                    flush_interval_s=None if queued else 1.0,
+                                    deferred_io=queued)
         except (ValueError, OSError) as exc:
             raise ros.StartupError(f"recorder: parameter 'output_dir': {exc}") from None
         qos = ros.lockstep_qos() if self.mode == 'lockstep' else ros.realtime_qos(depth=1000)

@@ -38,6 +38,11 @@ VIRTUAL_MODEL_PARAMETERS = (
               min=0.0, max=1e4),
     ParamSpec('blow.advance_slope_m_per_n', 6.38e-5, 'Eq 15 slope [m/N].', min=0.0, max=1.0),
     ParamSpec('blow.advance_offset_m', -3.81e-4, 'Eq 15 offset [m].', min=-1.0, max=1.0),
+    ParamSpec('blow.contact_tolerance_m', 1e-6,
+              "Eq 16's z <= x_d holds when the drive is at most this far before z [m]: a"
+              ' chisel held against the tissue hovers within micrometres of it'
+              ' (docs/design.md, "Blows, the supported object, the situation").',
+              min=0.0, max=1e-3),
     ParamSpec('force_range_n', 2000.0,
               'Sensor range [N]: samples beyond it, or non-finite, are rejected.',
               max=1e6, **_POS),
@@ -61,7 +66,8 @@ def make_chiseling_model(params):
         air = ModelParameters(params['air.mass_kg'], params['air.damping_ns_m'], 0.0)
         blows = BlowDetector(params['blow.dead_band_n'], params['blow.hysteresis_n'])
         tissue = SupportedObject(params['tissue.width_m'], params['blow.advance_slope_m_per_n'],
-                                 params['blow.advance_offset_m'])
+                                 params['blow.advance_offset_m'],
+                                 contact_tolerance_m=params['blow.contact_tolerance_m'])
         return ChiselingModel(contact, air, params['low_pass.cutoff_rad_s'],
                               params['control_period_s'],
                               AXES.index(params['chiseling_axis']), blows, tissue,

@@ -65,10 +65,16 @@ class SupportedObject:
         Offset of Eq 15 [m].
     initial_position_m : float
         ``z`` at reset [m] (the paper: 0, the tissue's entry surface).
+    contact_tolerance_m : float
+        A blow's Eq 16 condition ``z <= x_d`` holds with the drive up to this
+        far before ``z`` [m] (default 0: the paper's condition exactly). A
+        chisel held lightly against the tissue hovers within micrometres of
+        its surface, and whether it sits 0.5 um inside or outside when a blow
+        ends must not decide whether the blow counts (docs/design.md).
     """
 
     def __init__(self, width_m=0.01, advance_slope_m_per_n=6.38e-5,
-                 advance_offset_m=-3.81e-4, initial_position_m=0.0):
+                 advance_offset_m=-3.81e-4, initial_position_m=0.0, contact_tolerance_m=0.0):
         if not width_m > 0.0 or not math.isfinite(width_m):
             raise ValueError(f'width_m must be finite and > 0, got {width_m}')
         for name, value in (('advance_slope_m_per_n', advance_slope_m_per_n),
@@ -80,6 +86,10 @@ class SupportedObject:
         self.advance_slope_m_per_n = float(advance_slope_m_per_n)
         self.advance_offset_m = float(advance_offset_m)
         self.initial_position_m = float(initial_position_m)
+        if not 0.0 <= contact_tolerance_m < width_m:
+            raise ValueError(f'contact_tolerance_m must be >= 0 and below width_m, got'
+                             f' {contact_tolerance_m}')
+        self.contact_tolerance_m = float(contact_tolerance_m)
         self.reset()
 
     def reset(self):
@@ -102,7 +112,8 @@ class SupportedObject:
         float
             How far ``z`` moved [m] (0 if Eq 16's condition did not hold).
         """
-        if self.split or not (self.position_m <= drive_position_m and self._inside()):
+        touching = self.position_m <= drive_position_m + self.contact_tolerance_m
+        if self.split or not (touching and self._inside()):
             return 0.0
         step = self.advance_for(peak_n)
         self.position_m += step
