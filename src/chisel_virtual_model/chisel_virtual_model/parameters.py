@@ -38,10 +38,10 @@ VIRTUAL_MODEL_PARAMETERS = (
               min=0.0, max=1e4),
     ParamSpec('blow.advance_slope_m_per_n', 6.38e-5, 'Eq 15 slope [m/N].', min=0.0, max=1.0),
     ParamSpec('blow.advance_offset_m', -3.81e-4, 'Eq 15 offset [m].', min=-1.0, max=1.0),
-    ParamSpec('blow.contact_tolerance_m', 1e-6,
+    ParamSpec('blow.contact_tolerance_m', 2e-5,
               "Eq 16's z <= x_d holds when the drive is at most this far before z [m]: a"
-              ' chisel held against the tissue hovers within micrometres of it'
-              ' (docs/design.md, "Blows, the supported object, the situation").',
+              ' chisel held lightly against the tissue bounces by about 10 um about its'
+              ' surface (docs/design.md, "Blows, the supported object, the situation").',
               min=0.0, max=1e-3),
     ParamSpec('force_range_n', 2000.0,
               'Sensor range [N]: samples beyond it, or non-finite, are rejected.',

@@ -68,9 +68,9 @@ class SupportedObject:
     contact_tolerance_m : float
         A blow's Eq 16 condition ``z <= x_d`` holds with the drive up to this
         far before ``z`` [m] (default 0: the paper's condition exactly). A
-        chisel held lightly against the tissue hovers within micrometres of
-        its surface, and whether it sits 0.5 um inside or outside when a blow
-        ends must not decide whether the blow counts (docs/design.md).
+        chisel held lightly against the tissue bounces by about 10 um about
+        its surface, and where in that bounce a blow ends must not decide
+        whether the blow counts (docs/design.md).
     """
 
     def __init__(self, width_m=0.01, advance_slope_m_per_n=6.38e-5,

@@ -114,11 +114,11 @@ def test_model_rejects_non_finite_and_out_of_range_samples():
 
 def test_a_blow_counts_with_the_drive_within_the_contact_tolerance():
     exact = SupportedObject(0.01)
-    tolerant = SupportedObject(0.01, contact_tolerance_m=1e-6)
-    # The drive 0.5 um before the surface when the blow ends (a light hold).
-    assert exact.on_blow(70.0, -0.5e-6) == 0.0
-    assert tolerant.on_blow(70.0, -0.5e-6) == pytest.approx(6.38e-5 * 70.0 - 3.81e-4)
+    tolerant = SupportedObject(0.01, contact_tolerance_m=2e-5)
+    # The drive 5 um before the surface when the blow ends (a light hold bounces).
+    assert exact.on_blow(70.0, -5e-6) == 0.0
+    assert tolerant.on_blow(70.0, -5e-6) == pytest.approx(6.38e-5 * 70.0 - 3.81e-4)
     # Further out it is no contact, whatever the tolerance.
-    assert SupportedObject(0.01, contact_tolerance_m=1e-6).on_blow(70.0, -2e-6) == 0.0
+    assert SupportedObject(0.01, contact_tolerance_m=2e-5).on_blow(70.0, -21e-6) == 0.0
     with pytest.raises(ValueError, match='contact_tolerance_m'):
         SupportedObject(0.01, contact_tolerance_m=-1.0)
