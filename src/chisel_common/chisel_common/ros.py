@@ -461,7 +461,10 @@ class Diagnostics:
 
     def _idle(self, until_ns):
         now = time.monotonic()
-        if now >= self._next and time.time_ns() < until_ns - self.PUBLISH_NS:
+        # Published when due and the deadline leaves time, or at the latest one
+        # period late (a loop that never has 0.5 ms to spare, e.g. at 2 kHz).
+        if now >= self._next and (time.time_ns() < until_ns - self.PUBLISH_NS
+                                  or now >= self._next + self._period_s):
             self._next = max(self._next + self._period_s, now)
             self.publish()
         return False
