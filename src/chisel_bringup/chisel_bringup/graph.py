@@ -201,7 +201,9 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     (out_dir / 'logs').mkdir(parents=True, exist_ok=True)
     bag_dir = out_dir / 'bag'
     config = load_config(config_path)
-    dt_s = config['drive_sim']['control_period_s']
+    # The run's period: the config's, unless the run overrides it (chisel bench --period).
+    dt_s = (extra_params or {}).get('drive_sim', {}).get(
+        'control_period_s', config['drive_sim']['control_period_s'])
     scenario = load_operator(scenario_path, dt_s)  # scripted, or a hand in the loop
     n = scenario.num_samples()
     if force_bag is not None:
