@@ -864,8 +864,8 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
             nodes.append(factory())
         if realtime and any(getattr(n, 'mode', None) == 'realtime' for n in nodes):
             nodes[0].get_logger().info(realtime_scheduling())
-            # Another Python thread (the recorder's writer) holding the GIL
-            # hands it over within this interval (CPython's default is 5 ms).
+            # Another Python thread (the recorder's sync thread) holding the
+            # GIL hands it over within this interval (CPython's default: 5 ms).
             sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
         if before_spin is not None:
             before_spin(nodes)
@@ -883,7 +883,6 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         # handlers run.
         loop.spin(executor, lambda: not stop and rclpy.ok()
                   and not any(getattr(n, 'done', False) for n in nodes))
-
     except StartupError as exc:
         print(str(exc), file=sys.stderr, flush=True)
         code = 2
