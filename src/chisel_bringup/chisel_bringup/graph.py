@@ -236,8 +236,13 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         # /clock wakes five sim-time nodes; publishing it every 10th step (the
         # sensor looking 20 samples ahead) makes the ring ~25 % faster, and no
         # computation reads the clock (every value is keyed by its stamp).
+        # Between processes, matching the other processes' readers and writers
+        # can trail their discovery by more than the default 0.5 s on a loaded
+        # machine; a sample sent to a reader not yet matched is lost and the
+        # ring stalls. In one container the endpoints match at once.
         params['drive_sim'].update(max_steps=n, start_barrier=ends,
-                                   clock_every_steps=LOCKSTEP_CLOCK_EVERY)
+                                   clock_every_steps=LOCKSTEP_CLOCK_EVERY,
+                                   settle_s=0.5 if shape == 'container' else 2.0)
         params['force_sensor'].update(lookahead_samples=2 * LOCKSTEP_CLOCK_EVERY)
     else:
         params['force_sensor'].update(start_barrier=ends, start_delay_s=0.5)

@@ -337,10 +337,14 @@ class GraphBarrier:
         writer (discovery of an endpoint precedes matching by a little).
     """
 
-    def __init__(self, node, endpoints, settle_s=0.5):
+    def __init__(self, node, endpoints, settle_s=0.5, publishers=()):
         self._node = node
         self._endpoints = dict(endpoints)
         self._settle_s = float(settle_s)
+        # The node's own publishers must also be *matched* with as many
+        # subscriptions as the graph has (discovery precedes matching; a
+        # volatile sample sent before a reader is matched never reaches it).
+        self._publishers = [p for p in publishers if p.topic_name in self._endpoints]
         self._seen_at = None
         self.started_at = time.monotonic()
 
@@ -352,6 +356,11 @@ class GraphBarrier:
             have_s = self._node.count_subscribers(topic)
             if have_p < pubs or have_s < subs:
                 out.append((topic, have_p, pubs, have_s, subs))
+        for pub in self._publishers:
+            want = self._endpoints[pub.topic_name][1]
+            matched = pub.get_subscription_count()
+            if matched < want:
+                out.append((pub.topic_name, 'matched', want, matched, want))
         return out
 
     def ready(self):

@@ -89,7 +89,8 @@ class DriveSimNode(Node):
             except ValueError as exc:
                 raise ros.StartupError(f'drive_sim: {exc}') from None
             self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos)
-            self.barrier = ros.GraphBarrier(self, ends, p['settle_s'])
+            self.barrier = ros.GraphBarrier(self, ends, p['settle_s'],
+                                            publishers=(self.pub_state, self.pub_clock))
             self._lookahead = self._lookahead_request = None
             self.started = False
             self._wait_timer = self.create_timer(0.02, self._try_start, clock=_steady())
