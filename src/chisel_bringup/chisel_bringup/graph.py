@@ -243,7 +243,8 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         params['drive_sim'].update(max_steps=n, start_barrier=ends,
                                    clock_every_steps=LOCKSTEP_CLOCK_EVERY,
                                    settle_s=0.5 if shape == 'container' else 2.0)
-        params['force_sensor'].update(lookahead_samples=2 * LOCKSTEP_CLOCK_EVERY)
+        params['force_sensor'].update(lookahead_samples=2 * LOCKSTEP_CLOCK_EVERY,
+                                      start_barrier=ends)
     else:
         params['force_sensor'].update(start_barrier=ends, start_delay_s=0.5)
     for node, values in (extra_params or {}).items():

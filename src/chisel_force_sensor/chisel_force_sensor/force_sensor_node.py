@@ -41,8 +41,10 @@ __all__ = ['ForceSensorNode', 'main']
 
 NODE_PARAMETERS = FORCE_SENSOR_PARAMETERS + (
     ParamSpec('start_barrier', 'none',
-              "Realtime mode: endpoints to wait for before the first sample: 'none',"
-              " 'graph', 'graph+recorder' or 'topic=pubs/subs,...'.", read_only=True),
+              "Endpoints to wait for before the first sample: 'none', 'graph',"
+              " 'graph+recorder' or 'topic=pubs/subs,...'. Realtime: discovered, then"
+              ' start_delay_s; lock-step: the wrench publisher also matched with that many'
+              ' readers (a sample sent earlier would not reach them).', read_only=True),
 )
 
 
@@ -97,14 +99,21 @@ class ForceSensorNode(Node):
         if self.operator is not None:
             ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_drive_state, sub_qos,
                           raw=True)
+        try:
+            ends = ros.parse_endpoints(p['start_barrier'])
+        except ValueError as exc:
+            raise ros.StartupError(f'force_sensor: {exc}') from None
         if self.mode == 'lockstep':
             # Also with a hand: the graph's start barrier counts this subscription.
             ros.subscribe(self, Clock, topics.CLOCK, self._on_clock, sub_qos)
+            self.barrier = ros.GraphBarrier(self, ends, 0.0, publishers=(self.pub,))
+            self._clock_step = None
+            self._matched = False
+            # Steady clock: sim time stands still until the ring runs.
+            from rclpy.clock import Clock as RosClock, ClockType
+            self._match_timer = self.create_timer(
+                0.01, self._publish_when_matched, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         else:
-            try:
-                ends = ros.parse_endpoints(p['start_barrier'])
-            except ValueError as exc:
-                raise ros.StartupError(f'force_sensor: {exc}') from None
             self.barrier = ros.GraphBarrier(self, ends, p['start_delay_s'])
             self._timer = ros.create_loop_timer(self, self.dt_s, self._tick, order=1)
         ros.Diagnostics(self, self._health)
@@ -134,17 +143,34 @@ class ForceSensorNode(Node):
             self.bad_messages += 1
             return
         self._drive_state = (x_d, v_d)
-        if self.mode == 'lockstep':
-            # Sample k from drive state k, in order, as the simulator takes it.
-            if t_ns == self.next_k * self.dt_ns:
-                self._publish(self.next_k, t_ns)
-                self.next_k += 1
-                self.started = True
+        self._state_stamp = t_ns
+        if self.mode == 'lockstep' and self._matched:
+            self._publish_for_state(t_ns)
+
+    def _publish_for_state(self, t_ns):
+        # Sample k from drive state k, in order, as the simulator takes it.
+        if t_ns == self.next_k * self.dt_ns:
+            self._publish(self.next_k, t_ns)
+            self.next_k += 1
+            self.started = True
+
+    def _publish_when_matched(self):
+        if not self._matched and self.barrier.ready():
+            self._matched = True
+            self._match_timer.cancel()
+            if self.operator is not None and self._drive_state is not None:
+                self._publish_for_state(self._state_stamp)
+            elif self._clock_step is not None:
+                self._send_ahead(self._clock_step)
 
     def _on_clock(self, msg):
         if self.operator is not None:
             return  # a hand's samples follow the drive's states instead
-        step = ns_from_stamp(msg.clock) // self.dt_ns
+        self._clock_step = ns_from_stamp(msg.clock) // self.dt_ns
+        if self._matched:
+            self._send_ahead(self._clock_step)
+
+    def _send_ahead(self, step):
         last = step + self.params.values['lookahead_samples']
         while self.next_k <= last:
             self._publish(self.next_k, self.next_k * self.dt_ns)
