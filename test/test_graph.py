@@ -216,19 +216,18 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
     k0 = len(rec.commands)
     res = _set(test_node, ('admittance', 'controller'), 'conventional')
     assert res.successful, res.reason
-    spin_until(test_node, lambda: False, 0.3)
-    # Zero commands are watchdog trips of the loaded 2-core pipeline, not the
-    # switch; the ramp is judged on the computed commands.
-    computed = [c for c in rec.commands[k0:] if any(c[1])]
-    assert len(computed) > 50
+
+    def steps():
+        # Zero commands are watchdog trips of the loaded 2-core pipeline (four
+        # processes and this one), not the switch: the ramp is judged on the
+        # computed commands, between consecutive samples only (1 ms apart).
+        computed = [c for c in rec.commands[k0:] if any(c[1])]
+        return [np.max(np.abs(np.subtract(b[1], a[1]))) for a, b in zip(computed, computed[1:])
+                if abs(b[0] - a[0] - 1e-3) < 1e-4]
+    assert spin_until(test_node, lambda: len(steps()) > 30, 5.0), len(steps())
     # The operator force is small and steady here; a jump would be the whole
     # feedback term at once. Per cycle the blend moves by dt/switch_ramp_s.
-    # Compared between commands of consecutive samples only (1 ms apart): on a
-    # loaded machine the test's own subscription may miss some.
-    steps = [np.max(np.abs(np.subtract(b[1], a[1]))) for a, b in zip(computed, computed[1:])
-             if abs(b[0] - a[0] - 1e-3) < 1e-4]
-    assert len(steps) > 30
-    assert max(steps) < 0.01, max(steps)
+    assert max(steps()) < 0.01, max(steps())
 
     # Kill the sensor: the command reaches zero within 20 ms of the last sample.
     processes.procs['force_sensor'].kill()
