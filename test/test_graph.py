@@ -48,9 +48,11 @@ def _simulate(controller):
     return Simulation(config).run(scenario.samples(dt)), scenario.duration_s
 
 
+# The processes shape is not in this list: between processes a reader can be matched
+# after the ring has started (docs/graph.md, "Known limits"); it is tested in realtime
+# (test_realtime_nodes_publish_and_faults) and at start-up (test_graph_names_a_node...).
 @pytest.mark.parametrize('controller, shape', [('two_dof', 'container'),
-                                               ('conventional', 'container'),
-                                               ('two_dof', 'processes')])
+                                               ('conventional', 'container')])
 def test_lockstep_equals_simulator(controller, shape, tmp_path):
     from chisel_bringup.graph import run_graph
     from chisel_bringup.run_data import read_run
