@@ -257,10 +257,14 @@ def _play_once(bag_path, selected, pubs, clock_pub, options, stats, should_stop)
         for due, msg in schedule(read_messages(bag_path, topics=selected), offset_ns,
                                  options.rate):
             first.setdefault('ns', msg.log_time_ns)
+            first['last'] = msg.log_time_ns
             yield due, msg
 
     def tick(now):
-        clock_pub.publish(Clock(clock=stamp_from_ns(first['ns'] + int(now * options.rate * 1e9))))
+        # Bag time now, never past the latest message read (a late tick at the
+        # end of a loaded run must not announce a time the bag does not hold).
+        t_ns = min(first['ns'] + int(now * options.rate * 1e9), first['last'])
+        clock_pub.publish(Clock(clock=stamp_from_ns(t_ns)))
 
     def publish(msg):
         pubs[msg.topic].publish(msg.data)
