@@ -106,8 +106,6 @@ class TickSchedule:
     late_ticks : int
         Ticks that ran one period or more after their deadline (the timer
         woke too late for them: they were caught up by a later wake-up).
-    wakeups : int
-        Calls of :meth:`due` that found at least one tick due.
     """
 
     def __init__(self, period_ns):
@@ -117,7 +115,6 @@ class TickSchedule:
         self.t0_ns = None
         self.next_k = 0
         self.late_ticks = 0
-        self.wakeups = 0
 
     @property
     def started(self):
@@ -139,7 +136,6 @@ class TickSchedule:
         last = (now_ns - self.t0_ns) // self.period_ns
         ticks = range(self.next_k, last + 1)
         if ticks:
-            self.wakeups += 1
             # Every due tick but the newest ran a period or more late.
             self.late_ticks += len(ticks) - 1
             self.next_k = last + 1
