@@ -46,7 +46,7 @@
     velocity_limit_m_s: 0.76
     switch_ramp_s: 0.05
     watchdog:
-      timeout_s: 0.005
+      timeout_s: 0.003
 
 /chisel/drive_sim:
   ros__parameters:
@@ -56,4 +56,4 @@
     travel_min_m: [-0.145, -0.145, -0.145]
     travel_max_m: [0.145, 0.145, 0.145]
     initial_position_m: [0.0, -0.02, 0.0]
-    command_timeout_s: 0.005
+    command_timeout_s: 0.003

@@ -173,7 +173,13 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
     counters = [test_node.create_subscription(
         JointState, topic, lambda m, t=topic: heard.__setitem__(t, heard[t] + 1), qos)
         for topic in topics.GRAPH_TOPICS[1:]]
-    nan_pub = test_node.create_publisher(WrenchStamped, topics.WRENCH, qos)
+    # NaN samples come from a faulty sensor driver: a second publisher of a node
+    # named as the sensor (any other node's samples are an intruder's, ignored
+    # whole: test_faults.py).
+    import rclpy
+    faulty_sensor = rclpy.create_node('force_sensor', namespace='/chisel',
+                                      context=test_node.context)
+    nan_pub = faulty_sensor.create_publisher(WrenchStamped, topics.WRENCH, qos)
     for node in ('virtual_model', 'admittance', 'drive_sim', 'force_sensor'):
         processes.start(node)
     # 1. every executable publishes its topic (matched first, then a message).
@@ -200,6 +206,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
     spin_until(test_node, lambda: False, 0.3)
     assert len(rec.commands) > n0
     assert all(math.isfinite(v) for _, u in rec.commands for v in u)
+    faulty_sensor.destroy_node()
 
     # An invalid run-time parameter is rejected with a reason; the value stays.
     res = _set(test_node, ('virtual_model', 'low_pass.cutoff_rad_s'), -1.0)

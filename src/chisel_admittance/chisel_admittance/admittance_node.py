@@ -4,8 +4,16 @@ realtime
     Computes when the reference and the feed-forward of the same stamp are both
     in, with the latest drive state. Watchdog: if the model outputs (whose
     stamp is that of the wrench sample they come from) or the drive state are
-    older than ``watchdog.timeout_s``, the command is zero; a steady timer
-    keeps publishing zero while the inputs stay stale (e.g. the sensor died).
+    older than ``watchdog.timeout_s``, the command is zero; a timer at the
+    control rate keeps publishing zero while the inputs stay stale (e.g. the
+    sensor died), and the diagnostics name the node whose topic went quiet.
+    After start-up and after a trip the command fades in over
+    ``engage_ramp_s`` with the phase lead restarted on the current error
+    (:class:`~chisel_admittance.engage.EngageRamp`), so a restarted node never
+    makes the command jump. While the drive reports itself halted on
+    ``/chisel/drive/status`` (its commands timed out, or an intruder
+    publishes on the command topic) the command is zero too, and it fades in
+    once the drive follows again (docs/design.md, *Faults and restarts*).
 lockstep
     Computes step ``k`` once reference ``k``, feed-forward ``k`` and joint
     state ``k`` are all in.
@@ -25,6 +33,7 @@ from chisel_common import ros, topics
 from chisel_common.sync import StampJoin
 from chisel_common.wire import CdrError, FEEDFORWARD, JOINT_STATES, REFERENCE
 
+from .engage import EngageRamp
 from .messages import command_bytes
 from .parameters import ADMITTANCE_PARAMETERS, make_admittance_law
 
@@ -51,6 +60,11 @@ class AdmittanceNode(Node):
         ros.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
                       raw=True)
         ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos, raw=True)
+        self._drive_halted = ''
+        self.drive_halted_cycles = 0
+        if self.mode == 'realtime':
+            self.create_subscription(DiagnosticStatus, topics.DRIVE_STATUS,
+                                     self._on_drive_status, ros.status_qos())
         self.cycles = 0
         self.rejected_inputs = 0
         self.watchdog_trips = 0
@@ -65,6 +79,10 @@ class AdmittanceNode(Node):
         self._latest_state_rx_ns = None
         self._last_input_rx_ns = None
         self._tripped = False
+        self._trip_reason = ''
+        self._engage = EngageRamp(self.params.values['engage_ramp_s'],
+                                  self.params.values['control_period_s'], engaged=lockstep)
+        self._restart_lead = not lockstep
         self._zero = [0.0] * _NUM_AXES
         self.latency = ros.LatencyStats()
         if self.mode == 'realtime':
@@ -73,8 +91,10 @@ class AdmittanceNode(Node):
         ros.Diagnostics(self, self._health)
 
     def _watchdog_period_s(self, values=None):
-        # Checked twice per timeout, so a stale input is caught within 1.5 timeouts.
-        return (values or self.params.values)['watchdog.timeout_s'] / 2.0
+        # Checked every cycle (at least twice per timeout): a stale input is
+        # caught within one period of the timeout.
+        values = values or self.params.values
+        return min(values['watchdog.timeout_s'] / 2.0, values['control_period_s'])
 
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
@@ -88,6 +108,10 @@ class AdmittanceNode(Node):
             law.blend = old.blend
             law.select(values['controller'])
         self.law = law
+        if changed and 'engage_ramp_s' in changed:
+            weight = self._engage.weight
+            self._engage = EngageRamp(values['engage_ramp_s'], values['control_period_s'])
+            self._engage.weight = weight
         if changed and 'watchdog.timeout_s' in changed and self._watchdog_timer is not None:
             # The check's period follows a live change of the timeout.
             self._watchdog_timer.timer_period_ns = int(self._watchdog_period_s(values) * 1e9)
@@ -134,14 +158,27 @@ class AdmittanceNode(Node):
         if self._latest_state is None:
             return
         timeout_ns = self.params.values['watchdog.timeout_s'] * 1e9
-        if now - t_ns > timeout_ns or now - self._latest_state_rx_ns > timeout_ns:
-            self._trip(t_ns)
+        if now - t_ns > timeout_ns:
+            self._trip(t_ns, f'model outputs of a wrench sample {(now - t_ns) * 1e-6:.1f} ms'
+                             f' old (from {topics.PUBLISHER_NODE[topics.WRENCH]})')
             return
-        self._tripped = False
+        if now - self._latest_state_rx_ns > timeout_ns:
+            self._trip(t_ns, self._quiet(topics.JOINT_STATES, now - self._latest_state_rx_ns))
+            return
+        if self._tripped:
+            self._tripped = False
+            self.get_logger().info('watchdog: inputs fresh again, the command fades in',
+                                   throttle_duration_sec=1.0)
         self._compute(t_ns, x_ref, ff, self._latest_state)
         self.latency.add((self._now_ns() - t_ns) * 1e-9)
 
     def _compute(self, t_ns, x_ref, ff, x_d):
+        if self._restart_lead:
+            # Restarted on the current error, the lead starts in its steady state.
+            error = [r - d for r, d in zip(x_ref, x_d)]
+            if all(map(math.isfinite, error)):
+                self.law.phase_lead.reset(error)
+                self._restart_lead = False
         cmd = self.law.step(x_ref, x_d, ff[0], ff[1])
         u = cmd.velocity_m_s.tolist()
         if cmd.rejected or not all(map(math.isfinite, u)):
@@ -149,28 +186,56 @@ class AdmittanceNode(Node):
             u = self._zero
             self.get_logger().warning('non-finite controller input: command zero',
                                       throttle_duration_sec=1.0)
+        elif self._drive_halted:
+            # The drive applies zero: so does the command, to fade in afterwards.
+            self._engage.disengage()
+            self._restart_lead = True
+            self.drive_halted_cycles += 1
+            u = self._zero
+        elif not self._engage.engaged:
+            weight = self._engage.step()
+            u = [weight * v for v in u]
         self.pub_command.publish(command_bytes(t_ns, u))
         self.cycles += 1
 
     # ---------------------------------------------------------------- watchdog
-    def _trip(self, t_ns):
+    def _trip(self, t_ns, reason):
         if not self._tripped:
             self.watchdog_trips += 1
-            self.get_logger().warning('watchdog: stale inputs, commanding zero',
+            self._trip_reason = reason
+            self.get_logger().warning(f'watchdog: {reason}; commanding zero',
                                       throttle_duration_sec=1.0)
         self._tripped = True
+        self._engage.disengage()
+        self._restart_lead = True
         self.watchdog_cycles += 1
         self.pub_command.publish(command_bytes(t_ns, self._zero))
+
+    def _on_drive_status(self, msg):
+        halted = '' if msg.level == DiagnosticStatus.OK else msg.message
+        if halted and not self._drive_halted:
+            self.get_logger().warning(f'drive {halted}: commanding zero until it follows',
+                                      throttle_duration_sec=1.0)
+        elif self._drive_halted and not halted:
+            self.get_logger().info('drive follows again: the command fades in',
+                                   throttle_duration_sec=1.0)
+        self._drive_halted = halted
+
+    @staticmethod
+    def _quiet(topic, age_ns):
+        return f'no {topic} from {topics.PUBLISHER_NODE[topic]} for {age_ns * 1e-6:.1f} ms'
 
     def _watchdog(self):
         if self._last_input_rx_ns is None:
             return  # not started: the drive holds zero on its own
         now = self._now_ns()
         timeout_ns = self.params.values['watchdog.timeout_s'] * 1e9
+        input_age = now - self._last_input_rx_ns
         state_age = now - (self._latest_state_rx_ns or 0)
-        if now - self._last_input_rx_ns > timeout_ns or state_age > timeout_ns:
+        if input_age > timeout_ns or state_age > timeout_ns:
             # No sample to stamp it with: the zero carries the controller's time.
-            self._trip(now)
+            self._trip(now, self._quiet(topics.REFERENCE, input_age) if input_age > timeout_ns
+                       else self._quiet(topics.JOINT_STATES, state_age))
 
     # ---------------------------------------------------------------- health
     def _health(self):
@@ -181,8 +246,13 @@ class AdmittanceNode(Node):
                   'stale_cycles': self.watchdog_cycles, 'bad_messages': self.bad_messages}
         for key, value in self.latency.summary().items():
             values[f'latency_{key}_s'] = value
-        level = DiagnosticStatus.WARN if self._tripped else DiagnosticStatus.OK
-        return level, 'watchdog tripped' if self._tripped else 'ok', values
+        values['engage_weight'] = self._engage.weight
+        values['drive_halted_cycles'] = self.drive_halted_cycles
+        if self._tripped:
+            return DiagnosticStatus.WARN, f'watchdog: {self._trip_reason}', values
+        if self._drive_halted:
+            return DiagnosticStatus.WARN, f'drive {self._drive_halted}', values
+        return DiagnosticStatus.OK, 'ok', values
 
 
 def main(args=None):

@@ -26,7 +26,10 @@ ADMITTANCE_PARAMETERS = (
               min=0.0, min_exclusive=True, max=0.76),
     ParamSpec('switch_ramp_s', 0.05, 'Blend time when the controller is switched live [s].',
               min=0.0, max=10.0),
-    ParamSpec('watchdog.timeout_s', 0.005,
+    ParamSpec('engage_ramp_s', 0.1,
+              'Realtime mode: after start-up or a watchdog trip the command fades in over'
+              ' this time [s] (0: at once).', min=0.0, max=10.0),
+    ParamSpec('watchdog.timeout_s', 0.003,
               'Realtime mode: if the wrench, model outputs or drive state are older than'
               ' this, the command is zero [s].', min=0.0, min_exclusive=True, max=1.0),
 )

@@ -81,6 +81,8 @@ class RecorderNode(Node):
             names = list(topics.GRAPH_TOPICS) + [topics.DIAGNOSTICS]
             if self.mode == 'lockstep':
                 names.append(topics.CLOCK)
+            else:
+                names.append(topics.DRIVE_STATUS)  # when the drive halted, and why
         unknown = [t for t in names if t not in topics.TOPIC_TYPES]
         if unknown:
             raise ros.StartupError(f"recorder: parameter 'topics': no known type for {unknown}")
@@ -121,7 +123,8 @@ class RecorderNode(Node):
             self._syncer.start()
         for topic in names:
             # /diagnostics publishers use the default QoS; keep-last 100 suffices.
-            topic_qos = ros.realtime_qos() if topic == topics.DIAGNOSTICS else qos
+            topic_qos = ros.realtime_qos() if topic == topics.DIAGNOSTICS else \
+                ros.status_qos() if topic == topics.DRIVE_STATUS else qos
             ros.subscribe(self, message_class(topics.TOPIC_TYPES[topic]), topic,
                           self._callback(topic), topic_qos, raw=True)
 

@@ -2,8 +2,8 @@
 
 __all__ = [
     'AXES', 'WRENCH', 'REFERENCE', 'FEEDFORWARD', 'TISSUE', 'COMMAND', 'JOINT_STATES',
-    'CLOCK', 'DIAGNOSTICS', 'GRAPH_TOPICS', 'TOPIC_TYPES', 'FEEDFORWARD_JOINTS',
-    'TISSUE_JOINTS', 'SENSOR_FRAME',
+    'CLOCK', 'DIAGNOSTICS', 'DRIVE_STATUS', 'GRAPH_TOPICS', 'TOPIC_TYPES', 'PUBLISHER_NODE',
+    'FEEDFORWARD_JOINTS', 'TISSUE_JOINTS', 'SENSOR_FRAME',
 ]
 
 AXES = ('x', 'y', 'z')
@@ -16,6 +16,9 @@ COMMAND = '/chisel/drive/command'
 JOINT_STATES = '/chisel/drive/joint_states'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
+#: The drive's state, published when it changes: following its commands, or
+#: halted and why (docs/design.md, *Faults and restarts*).
+DRIVE_STATUS = '/chisel/drive/status'
 
 #: The six signal topics every bag of this workspace holds.
 GRAPH_TOPICS = (WRENCH, REFERENCE, FEEDFORWARD, TISSUE, COMMAND, JOINT_STATES)
@@ -29,6 +32,20 @@ TOPIC_TYPES = {
     JOINT_STATES: 'sensor_msgs/msg/JointState',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    DRIVE_STATUS: 'diagnostic_msgs/msg/DiagnosticStatus',
+}
+
+#: The node expected to publish each signal topic (fully qualified): a
+#: watchdog names it when its topic goes quiet, and a publisher from any other
+#: node on the wrench or command topic is an intruder.
+PUBLISHER_NODE = {
+    WRENCH: '/chisel/force_sensor',
+    REFERENCE: '/chisel/virtual_model',
+    FEEDFORWARD: '/chisel/virtual_model',
+    TISSUE: '/chisel/virtual_model',
+    COMMAND: '/chisel/admittance',
+    JOINT_STATES: '/chisel/drive_sim',
+    DRIVE_STATUS: '/chisel/drive_sim',
 }
 
 # The feed-forward message carries both feed-forward models on F_v so the

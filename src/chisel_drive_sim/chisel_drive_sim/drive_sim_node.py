@@ -7,7 +7,12 @@ realtime
     plant is advanced to that instant with the previous command, then holds
     the new one (a servo drive's velocity loop is far faster than 1 kHz).
     When no command arrived for ``command_timeout_s`` the drive applies zero
-    and decelerates on its own.
+    and decelerates on its own. Only ``command_source`` may publish commands:
+    while any other node publishes on the command topic (an intruder), the
+    drive applies zero and ignores every command. Whether it follows its
+    commands or is halted, and why, is published on ``/chisel/drive/status``
+    when it changes (the virtual model holds itself on the drive while it is
+    halted; docs/design.md, *Faults and restarts*).
 lockstep
     The drive owns the clock. After the start barrier (every endpoint of the
     graph discovered, then a settle delay) it publishes ``/clock`` and the
@@ -44,6 +49,9 @@ NODE_PARAMETERS = DRIVE_PARAMETERS + (
               " nodes), 'graph+recorder', 'none', or 'topic=pubs/subs,...'.", read_only=True),
     ParamSpec('settle_s', 0.5, 'Lockstep mode: wait after the barrier is met [s].',
               min=0.0, max=60.0, read_only=True),
+    ParamSpec('command_source', topics.PUBLISHER_NODE[topics.COMMAND],
+              'Realtime: the only node whose commands the drive follows; a publisher of'
+              ' any other node on the command topic halts the drive.', read_only=True),
     ParamSpec('clock_every_steps', 1,
               'Lockstep mode: publish /clock at every n-th step. Each /clock message wakes'
               ' every sim-time node; n > 1 trades sim-clock resolution for speed. The'
@@ -97,6 +105,12 @@ class DriveSimNode(Node):
         else:
             self.schedule = TickSchedule(self.dt_ns)
             self._plant_ns = None
+            self.guard = ros.PublisherGuard(self, self.sub_cmd, p['command_source'])
+            self.pub_status = self.create_publisher(DiagnosticStatus, topics.DRIVE_STATUS,
+                                                    ros.status_qos())
+            self.halts = 0
+            self._status = None
+            self._set_status(False, 'waiting for the first command')
             # Order 0: the plant is measured before the sensor samples (docs/design.md).
             self._timer = ros.create_loop_timer(self, p['control_period_s'], self._tick, order=0)
         ros.Diagnostics(self, self._health)
@@ -136,8 +150,33 @@ class DriveSimNode(Node):
         # then the plant runs to this instant on the old command.
         self._run_due(now)
         self._advance_to(now)
+        if not self.guard.check(now):
+            # Commands of the expected node cannot be told from the intruder's.
+            self._command = self._zero
+            self._set_status(False, f"{', '.join(self.guard.foreign)} publishes on"
+                                    f' {topics.COMMAND}')
+            return
         self._command, self._command_stamp, self._command_rx_ns = u, t_ns, now
         self.applied.add((now - t_ns) * 1e-9)
+        if not self._status[0]:
+            self._set_status(True, f'following {self.guard.expected}')
+
+    def _set_status(self, following, reason):
+        """Publish the drive's state when it changes (log it too, one line)."""
+        if self._status is not None and self._status == (following, reason):
+            return
+        self._status = (following, reason)
+        level = DiagnosticStatus.OK if following else DiagnosticStatus.WARN
+        message = reason if following else f'halted: {reason}'
+        self.pub_status.publish(DiagnosticStatus(
+            level=level, name='chisel/drive_sim', message=message,
+            hardware_id=self.get_fully_qualified_name()))
+        # One line a second at most: a loaded machine may halt the drive often.
+        if following:
+            self.get_logger().info(message, throttle_duration_sec=1.0)
+        else:
+            self.halts += 1
+            self.get_logger().warning(message, throttle_duration_sec=1.0)
 
     # ---------------------------------------------------------------- realtime
     def _tick(self):
@@ -161,6 +200,8 @@ class DriveSimNode(Node):
                     and t_k - self._command_rx_ns > timeout_ns:
                 self._command = self._zero
                 self.timeouts += 1
+                self._set_status(False, f'no command from {self.guard.expected} for'
+                                        f' {(t_k - self._command_rx_ns) * 1e-6:.1f} ms')
 
     def _advance_to(self, t_ns):
         if t_ns > self._plant_ns:
@@ -263,8 +304,14 @@ class DriveSimNode(Node):
         message = 'ok'
         if self.mode == 'lockstep' and not self.started:
             level, message = DiagnosticStatus.WARN, 'waiting for the graph'
-        elif self.timeouts:
-            level, message = DiagnosticStatus.WARN, 'command timeouts'
+        elif self.mode == 'realtime':
+            values['halts'] = self.halts
+            values['intruder_detections'] = self.guard.detections
+            following, reason = self._status
+            if not following:
+                level, message = DiagnosticStatus.WARN, f'halted: {reason}'
+            elif self.timeouts:
+                level, message = DiagnosticStatus.WARN, f'{reason} (after command timeouts)'
         return level, message, values
 
 

@@ -25,7 +25,7 @@ DRIVE_PARAMETERS = (
     ParamSpec('initial_position_m', (0.0, -0.02, 0.0),
               'Position at start per axis [m]; the tissue entry is at 0 on the chiseling axis.',
               min=-0.29, max=0.29, read_only=True),
-    ParamSpec('command_timeout_s', 0.005,
+    ParamSpec('command_timeout_s', 0.003,
               'Realtime mode: if no command arrives for this long, the drive applies zero and'
               ' decelerates to rest on its own [s].', min=0.0, min_exclusive=True, max=1.0),
     ParamSpec('max_steps', 0,

@@ -93,6 +93,21 @@ class ChiselingModel:
         self.last_force = [0.0] * self._num_axes
         self.rejected_samples = 0
 
+    def resync(self, drive_position_m, drive_velocity_m_s):
+        """Put the three models on the drive's measured state; keep the tissue and filter.
+
+        After the loop was broken (a node restarted, the drive halted) the
+        models must start from where the device is, or the controller would
+        see the whole drift as position error (docs/design.md, *Faults and
+        restarts*). The supported object, the split, the blow detector and the
+        low-pass filter keep their states: the tissue did not change, and the
+        filtered force stays continuous.
+        """
+        x = as_floats(drive_position_m, self._num_axes)
+        v = as_floats(drive_velocity_m_s, self._num_axes)
+        for model in (self.reference, self.feedforward, self.proper_feedforward):
+            model.reset(x, v)
+
     def copy_state_from(self, other):
         """Take every state of ``other`` (a running model whose parameters changed)."""
         self.low_pass.values = list(other.low_pass.values)

@@ -3,7 +3,16 @@
 realtime
     Computes on each wrench sample with the latest drive state (a drive state
     older than ``stale_timeout_s`` is still used, and the cycle is counted
-    stale).
+    stale). The models re-sync to the drive's measured state (position and
+    velocity; the tissue keeps its state) whenever the loop was broken: after a
+    gap of more than ``resync_gap_s`` in the wrench (the sensor died or was
+    restarted), and when the drive resumes after reporting itself halted on
+    ``/chisel/drive/status`` (its commands timed out, an intruder, or a
+    restarted drive waiting for its first command; the controller commands
+    zero while the drive is halted and fades in afterwards). While a node other than
+    ``wrench_source`` publishes on the wrench topic, no sample is used (they
+    cannot be told apart) and the controller's watchdog stops the drive
+    (docs/design.md, *Faults and restarts*).
 lockstep
     Computes step ``k`` once wrench ``k`` and joint state ``k`` (same stamp)
     are both in.
@@ -21,6 +30,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
+from chisel_common.params import ParamSpec
 from chisel_common.sync import StampJoin
 from chisel_common.wire import CdrError, JOINT_STATES, WrenchLayout
 
@@ -28,6 +38,16 @@ from .messages import output_bytes
 from .parameters import VIRTUAL_MODEL_PARAMETERS, make_chiseling_model
 
 __all__ = ['VirtualModelNode', 'main']
+
+NODE_PARAMETERS = VIRTUAL_MODEL_PARAMETERS + (
+    ParamSpec('resync_gap_s', 0.05,
+              'Realtime: a gap in the wrench longer than this means the sensor was gone (the'
+              " controller's watchdog has stopped the drive): the models re-sync to the"
+              ' drive [s].', min=0.0, min_exclusive=True, max=10.0),
+    ParamSpec('wrench_source', topics.PUBLISHER_NODE[topics.WRENCH],
+              'Realtime: the only node whose wrench samples the model uses; while any other'
+              ' node publishes on the wrench topic no sample is used.', read_only=True),
+)
 
 
 class VirtualModelNode(Node):
@@ -37,7 +57,7 @@ class VirtualModelNode(Node):
         super().__init__('virtual_model', namespace=kwargs.pop('namespace', ros.NAMESPACE),
                          **kwargs)
         self.model = None
-        self.params = ros.ParameterHandler(self, VIRTUAL_MODEL_PARAMETERS, self._rebuild)
+        self.params = ros.ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
         self._now_ns = ros.clock_ns(self)
         qos = ros.qos_profile(self.mode)
@@ -49,11 +69,22 @@ class VirtualModelNode(Node):
         # realtime the wrench keeps a 20-sample history, the drive state only
         # the newest.
         wrench_qos = qos if self.mode == 'lockstep' else ros.realtime_qos(20)
-        ros.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench, wrench_qos, raw=True)
+        sub_wrench = ros.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench,
+                                   wrench_qos, raw=True)
         ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos, raw=True)
         self.cycles = 0
         self.stale_cycles = 0
         self.bad_messages = 0
+        self.resyncs = 0
+        self.ignored_samples = 0
+        self._resync = False
+        self._drive_status = (True, '')
+        self._latest_state_data = None
+        self._last_wrench_rx_ns = None
+        if self.mode == 'realtime':
+            self.guard = ros.PublisherGuard(self, sub_wrench, self.params.values['wrench_source'])
+            self.create_subscription(DiagnosticStatus, topics.DRIVE_STATUS,
+                                     self._on_drive_status, ros.status_qos())
         self.started = False
         self._wrench_layout = WrenchLayout(topics.SENSOR_FRAME)
         # Lock-step: wrench k meets drive state k (docs/graph.md).
@@ -82,12 +113,37 @@ class VirtualModelNode(Node):
             for t, (x_d, f) in self._join.put('wrench', t_ns, force):
                 self._compute(t, f, x_d)
             return
+        now = self._now_ns()
+        p = self.params.values
+        if not self.guard.check(now):
+            self.ignored_samples += 1
+            self._resync = True
+            return
+        if self._last_wrench_rx_ns is not None and \
+                now - self._last_wrench_rx_ns > p['resync_gap_s'] * 1e9:
+            self._resync = True  # the sensor was gone: the drive has stopped meanwhile
+        self._last_wrench_rx_ns = now
         if self._latest_state is None:
             return  # nothing to start the models from yet
-        age_ns = self._now_ns() - self._latest_state_rx_ns
-        if age_ns > self.params.values['stale_timeout_s'] * 1e9:
+        if now - self._latest_state_rx_ns > p['stale_timeout_s'] * 1e9:
             self.stale_cycles += 1
+        if self.started and self._resync:
+            self._resync_to_drive()
         self._compute(t_ns, force, self._latest_state)
+
+    def _resync_to_drive(self):
+        _, v_d = JOINT_STATES.decode(self._latest_state_data, 'velocity', topics.AXES)
+        self.model.resync(self._latest_state, v_d)
+        self.get_logger().info('the loop was broken: models re-synced to the drive',
+                               throttle_duration_sec=1.0)
+        self._resync = False
+        self.resyncs += 1
+
+    def _on_drive_status(self, msg):
+        following = msg.level == DiagnosticStatus.OK
+        if following and not self._drive_status[0]:
+            self._resync = True  # the drive resumes from where it stopped
+        self._drive_status = (following, msg.message)
 
     def _on_state(self, data):
         try:
@@ -102,7 +158,9 @@ class VirtualModelNode(Node):
             for t, (x, f) in self._join.put('state', t_ns, x_d):
                 self._compute(t, f, x)
         else:
+            # A restarted drive (it may be elsewhere) says so on its status topic.
             self._latest_state = x_d
+            self._latest_state_data = data
             self._latest_state_rx_ns = self._now_ns()
 
     def _compute(self, t_ns, force, x_d):
@@ -130,9 +188,26 @@ class VirtualModelNode(Node):
                   'bad_messages': self.bad_messages,
                   'supported_position_m': m.supported_object.position_m,
                   'split': m.supported_object.split}
-        level = DiagnosticStatus.WARN if m.rejected_samples or self.stale_cycles \
-            else DiagnosticStatus.OK
-        return level, 'ok' if level == DiagnosticStatus.OK else 'rejected or stale', values
+        problems = []
+        if self.mode == 'realtime':
+            values.update(resyncs=self.resyncs, ignored_samples=self.ignored_samples,
+                          intruder_detections=self.guard.detections)
+            now = self._now_ns()
+            timeout_ns = self.params.values['stale_timeout_s'] * 1e9
+            for topic, rx in ((topics.WRENCH, self._last_wrench_rx_ns),
+                              (topics.JOINT_STATES, self._latest_state_rx_ns)):
+                if rx is not None and now - rx > timeout_ns:
+                    problems.append(f'no {topic} from {topics.PUBLISHER_NODE[topic]} for'
+                                    f' {(now - rx) * 1e-6:.0f} ms')
+            if not self.guard.clean:
+                problems.append(f"{', '.join(self.guard.foreign)} publishes on {topics.WRENCH}")
+            if not self._drive_status[0]:
+                problems.append(f'drive {self._drive_status[1]}')
+        if m.rejected_samples or self.stale_cycles:
+            problems.append('rejected or stale samples')
+        if problems:
+            return DiagnosticStatus.WARN, '; '.join(problems), values
+        return DiagnosticStatus.OK, 'ok', values
 
 
 def main(args=None):

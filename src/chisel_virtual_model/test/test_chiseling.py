@@ -117,3 +117,38 @@ def test_bad_samples_are_rejected_and_the_last_good_one_used():
     assert out.rejected and list(out.force_n) == [1.0, 2.0, 3.0]
     out = model.step([0.0, 2500.0, 0.0], BEHIND_TISSUE)
     assert out.rejected and model.rejected_samples == 2
+
+
+def test_resync_starts_the_models_from_the_drive_state_and_keeps_the_tissue():
+    # Closed form in air from x0, v0 with F held: v = F/c + (v0 - F/c) e^(-ct/m),
+    # x = x0 + F t / c + (v0 - F/c) m/c (1 - e^(-ct/m)).
+    model = _model()
+    for f in (0.5 * 70.0, 70.0, 0.5 * 70.0, 0.0):  # a blow at the surface advances z
+        model.step([0.0, f, 0.0], [0.0, 0.0, 0.0])
+    z = model.supported_object.position_m
+    assert z == pytest.approx(_eq15(70.0))
+    for _ in range(50):
+        model.step([2.0, 0.0, 0.0], BEHIND_TISSUE)
+    filtered = list(model.low_pass.values)
+    x0, v0 = [0.03, -0.05, 0.01], [-0.04, 0.0, 0.02]
+    model.resync(x0, v0)
+    assert model.supported_object.position_m == z
+    assert model.low_pass.values == filtered
+    outs = [model.step([2.0, 0.0, 0.0], BEHIND_TISSUE) for _ in range(800)]
+    t = np.arange(len(outs)) * DT
+    m, c, force = AIR.mass_kg, AIR.damping_ns_m, 2.0
+    decay = -np.expm1(-c * t / m)
+    for name in ('reference', 'proper_feedforward'):
+        # The reference is driven by the raw force (2 N held); the feed-forward
+        # models by F_v, which is not: check their start only.
+        pos = np.array([getattr(o, f'{name}_position_m') for o in outs])
+        vel = np.array([getattr(o, f'{name}_velocity_m_s') for o in outs])
+        np.testing.assert_allclose(pos[0], x0, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(vel[0], v0, rtol=0, atol=1e-15)
+    v = np.array([o.reference_velocity_m_s[0] for o in outs])
+    x = np.array([o.reference_position_m[0] for o in outs])
+    np.testing.assert_allclose(v, force / c + (v0[0] - force / c) * (1 - decay), rtol=1e-9,
+                               atol=1e-15)
+    np.testing.assert_allclose(x, x0[0] + force / c * t + (v0[0] - force / c) * m / c * decay,
+                               rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(outs[0].feedforward_position_m, x0, rtol=0, atol=1e-15)
