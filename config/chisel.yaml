@@ -38,11 +38,17 @@
 
 /chisel/admittance:
   ros__parameters:
-    controller: two_dof            # two_dof | conventional
+    controller: two_dof            # two_dof | conventional | model_following
     phase_lead:                    # C(s) = k (1 + alpha T s) / (1 + T s), Eq 18
       gain_per_s: 3.0
       alpha: 1.46
       time_constant_s: 0.42
+    model_following:               # docs/design.md, "The model-following controller"
+      gain_per_s: 30.0             # C_mf: the form of Eq 18, 10x the gain
+      alpha: 1.46
+      time_constant_s: 0.42
+      drive_time_constant_s: [0.00493, 0.00491, 0.00576]   # the drive it inverts (Eq 8)
+      drive_gain: [1.0, 1.0, 1.0]
     velocity_limit_m_s: 0.76
     switch_ramp_s: 0.05
     watchdog:

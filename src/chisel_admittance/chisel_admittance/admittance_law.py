@@ -1,14 +1,22 @@
-"""Conventional and 2 DOF admittance control laws (paper Fig 2, 3, 12).
+"""Conventional, 2 DOF and model-following admittance control laws (paper Fig 2, 3, 12).
 
 * conventional: ``u = v[P_V(F_v)]``, the proper model on the filtered force;
-* 2 DOF: ``u = v[P~_V(F_v)] + C (x[P_V(F)] - x_d)``.
+* 2 DOF: ``u = v[P~_V(F_v)] + C (x[P_V(F)] - x_d)``;
+* model following (beyond the paper, docs/design.md, *The model-following
+  controller*): ``u = D^-1(v[P_V(F)]) + C_mf (x[P_V(F)] - x_d)``, the drive's
+  exact inverse (:class:`~chisel_admittance.drive_inverse.DriveInverse`)
+  applied to the reference velocity, plus a phase lead of higher gain.
 
 Switching law on a running device must not jump the command (a force display
-moves a heavy mass next to a person). Decision: a blend ``beta`` in [0, 1]
-(1 = 2 DOF) ramps linearly to the selected law over ``switch_ramp_s``:
-``u = beta (v_ff + C e) + (1 - beta) v_ff_proper``. The phase lead's state is
-advanced in both laws so it is warm when 2 DOF is selected. In air the two
-feed-forward velocities are equal (k = 0), so the ramp only fades the feedback.
+moves a heavy mass next to a person). Decision: each law has a weight in
+[0, 1], the weights sum to 1, and the selected law's weight ramps linearly to
+1 over ``switch_ramp_s`` while the others shrink in proportion:
+``u = sum_c w_c u_c``. With the paper's two laws this is the blend
+``u = beta (v_ff + C e) + (1 - beta) v_ff_proper``. Every law's state (the
+phase leads' lag states, the inverse's previous velocity) advances every
+cycle, so a law is warm when it is selected. In air the two feed-forward
+velocities of the paper's laws are equal (k = 0), so their ramp only fades
+the feedback.
 """
 
 from dataclasses import dataclass
@@ -18,9 +26,12 @@ import numpy as np
 
 from chisel_common.vectors import as_floats
 
-__all__ = ['CONTROLLERS', 'AdmittanceLaw', 'Command']
+__all__ = ['CONTROLLERS', 'PAPER_CONTROLLERS', 'AdmittanceLaw', 'Command']
 
-CONTROLLERS = ('two_dof', 'conventional')
+#: Every law, in the order of :attr:`AdmittanceLaw.weights`.
+CONTROLLERS = ('two_dof', 'conventional', 'model_following')
+#: The paper's two laws (``--controller both``).
+PAPER_CONTROLLERS = CONTROLLERS[:2]
 
 
 @dataclass(frozen=True)
@@ -34,7 +45,7 @@ class Command:
     unlimited_m_s : numpy.ndarray
         The command before limiting.
     feedback_m_s : numpy.ndarray
-        The phase lead's contribution (weighted by the blend).
+        The phase leads' contribution (weighted by the blend).
     error_m : numpy.ndarray
         Position error ``x_ref - x_d``.
     limited : numpy.ndarray of bool
@@ -52,48 +63,69 @@ class Command:
 
 
 class AdmittanceLaw:
-    """Admittance control law with phase lead, blend ramp and command limits.
+    """Admittance control laws with phase leads, blend ramp and command limits.
 
     Parameters
     ----------
     phase_lead : PhaseLead
-    controller : {'two_dof', 'conventional'}
+        ``C``, the 2 DOF law's feedback.
+    controller : {'two_dof', 'conventional', 'model_following'}
     velocity_limit_m_s : float
         Commands are limited to +-this [m/s] (the device's maximum velocity).
     switch_ramp_s : float
-        Time to blend from one law to the other [s]; 0 switches at once.
+        Time to blend from one law to another [s]; 0 switches at once.
+    model_following : tuple of (PhaseLead, DriveInverse), optional
+        ``(C_mf, D^-1)`` of the model-following law; without it that law
+        cannot be selected.
     """
 
     def __init__(self, phase_lead, controller='two_dof', velocity_limit_m_s=0.76,
-                 switch_ramp_s=0.05):
-        if controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)},"
-                             f' got {controller!r}')
+                 switch_ramp_s=0.05, model_following=None):
         if not velocity_limit_m_s > 0.0:
             raise ValueError(f'velocity_limit_m_s must be > 0, got {velocity_limit_m_s}')
         if not switch_ramp_s >= 0.0:
             raise ValueError(f'switch_ramp_s must be >= 0, got {switch_ramp_s}')
         self.phase_lead = phase_lead
+        self.mf_lead, self.drive_inverse = model_following or (None, None)
         self.velocity_limit_m_s = float(velocity_limit_m_s)
         self.switch_ramp_s = float(switch_ramp_s)
-        self.controller = controller
-        self.blend = 1.0 if controller == 'two_dof' else 0.0
+        self.controller = self._checked(controller)
+        self.weights = self._one_hot()
+
+    @property
+    def available(self):
+        """The laws this instance can run (``model_following`` only with its parts)."""
+        return CONTROLLERS if self.mf_lead is not None else PAPER_CONTROLLERS
+
+    @property
+    def blend(self):
+        """float: The weight of the selected law (1 once a switch has finished)."""
+        return self.weights[CONTROLLERS.index(self.controller)]
+
+    def _checked(self, controller):
+        if controller not in self.available:
+            raise ValueError(f"controller must be one of {', '.join(self.available)},"
+                             f' got {controller!r}')
+        return controller
+
+    def _one_hot(self):
+        return tuple(1.0 if c == self.controller else 0.0 for c in CONTROLLERS)
 
     def reset(self):
-        """Clear the phase lead and jump the blend to the selected law."""
+        """Clear every law's state and jump the weights to the selected law."""
         self.phase_lead.reset()
-        self.blend = 1.0 if self.controller == 'two_dof' else 0.0
+        if self.mf_lead is not None:
+            self.mf_lead.reset()
+            self.drive_inverse.reset()
+        self.weights = self._one_hot()
 
     def select(self, controller):
         """Select a law; the command blends to it over ``switch_ramp_s``."""
-        if controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)},"
-                             f' got {controller!r}')
-        self.controller = controller
+        self.controller = self._checked(controller)
 
     def step(self, reference_position_m, drive_position_m, feedforward_velocity_m_s,
-             proper_feedforward_velocity_m_s):
-        """Compute the command of this cycle and advance the phase lead.
+             proper_feedforward_velocity_m_s, reference_velocity_m_s=None):
+        """Compute the command of this cycle and advance every law's state.
 
         Parameters
         ----------
@@ -105,33 +137,49 @@ class AdmittanceLaw:
             ``v[P~_V(F_v)]`` (modified model) [m/s].
         proper_feedforward_velocity_m_s : array_like
             ``v[P_V(F_v)]`` (proper model, conventional law) [m/s].
+        reference_velocity_m_s : array_like, optional
+            ``v[P_V(F)]`` at ``t_k`` [m/s]; required when the law has its
+            model-following parts.
         """
         n = len(self.phase_lead.q)
         x_ref = as_floats(reference_position_m, n)
         x_d = as_floats(drive_position_m, n)
         v_ff = as_floats(feedforward_velocity_m_s, n)
         v_ffp = as_floats(proper_feedforward_velocity_m_s, n)
-        if not all(map(math.isfinite, x_ref + x_d + v_ff + v_ffp)):
+        mf = self.mf_lead is not None
+        if mf and reference_velocity_m_s is None:
+            raise ValueError('reference_velocity_m_s is required by the model-following law')
+        v_ref = as_floats(reference_velocity_m_s, n) if mf else []
+        if not all(map(math.isfinite, x_ref + x_d + v_ff + v_ffp + v_ref)):
             zero = np.zeros(n)
             return Command(zero, zero, zero, zero, np.zeros(n, bool), True)
         error = [r - d for r, d in zip(x_ref, x_d)]
-        beta = self.blend
-        feedback = [beta * c for c in self.phase_lead.output_values(error)]
-        unlimited = [beta * a + (1.0 - beta) * b + c for a, b, c in zip(v_ff, v_ffp, feedback)]
+        w2, wc, wm = self.weights
+        feedback = [w2 * c for c in self.phase_lead.output_values(error)]
+        unlimited = [w2 * a + wc * b for a, b in zip(v_ff, v_ffp)]
+        if mf:
+            inverse = self.drive_inverse.command_values(v_ref)
+            unlimited = [u + wm * i for u, i in zip(unlimited, inverse)]
+            feedback = [f + wm * c for f, c in zip(feedback, self.mf_lead.output_values(error))]
+            self.mf_lead.advance(error)
+            self.drive_inverse.advance(v_ref)
+        unlimited = [u + f for u, f in zip(unlimited, feedback)]
         limit = self.velocity_limit_m_s
         velocity = [min(max(u, -limit), limit) for u in unlimited]
         self.phase_lead.advance(error)
-        self._ramp_blend()
+        self._ramp_weights()
         return Command(np.array(velocity), np.array(unlimited), np.array(feedback),
                        np.array(error), np.array([abs(u) > limit for u in unlimited]), False)
 
-    def _ramp_blend(self):
-        target = 1.0 if self.controller == 'two_dof' else 0.0
-        if self.switch_ramp_s == 0.0:
-            self.blend = target
+    def _ramp_weights(self):
+        i = CONTROLLERS.index(self.controller)
+        w = self.weights
+        if w[i] == 1.0:
             return
-        rate = self.phase_lead.dt_s / self.switch_ramp_s
-        if self.blend < target:
-            self.blend = min(target, self.blend + rate)
-        elif self.blend > target:
-            self.blend = max(target, self.blend - rate)
+        if self.switch_ramp_s == 0.0:
+            self.weights = self._one_hot()
+            return
+        target = min(1.0, w[i] + self.phase_lead.dt_s / self.switch_ramp_s)
+        # The others give up the difference in proportion: the sum stays 1.
+        scale = (1.0 - target) / (1.0 - w[i])
+        self.weights = tuple(target if j == i else x * scale for j, x in enumerate(w))

@@ -1,4 +1,4 @@
-"""The ``admittance`` node: conventional or 2 DOF law, phase lead, limits, watchdog.
+"""The ``admittance`` node: conventional, 2 DOF or model-following law, limits, watchdog.
 
 realtime
     Computes when the reference and the feed-forward of the same stamp are both
@@ -81,11 +81,13 @@ class AdmittanceNode(Node):
         law = make_admittance_law(values)
         old = self.law
         if old is not None:
-            # Keep the phase lead's lag state and the blend: a parameter change
-            # must not jump the command; a law switch ramps (AdmittanceLaw.select).
+            # Keep every law's state and the weights: a parameter change must
+            # not jump the command; a law switch ramps (AdmittanceLaw.select).
             law.phase_lead.lag_state = old.phase_lead.lag_state.copy()
+            law.mf_lead.lag_state = old.mf_lead.lag_state.copy()
+            law.drive_inverse.previous = old.drive_inverse.previous
             law.controller = old.controller
-            law.blend = old.blend
+            law.weights = old.weights
             law.select(values['controller'])
         self.law = law
         if changed and 'watchdog.timeout_s' in changed and self._watchdog_timer is not None:
@@ -103,7 +105,9 @@ class AdmittanceNode(Node):
     def _on_reference(self, data):
         t_ns, x_ref = self._decode(REFERENCE, data, 'position')
         if t_ns is not None:
-            self._input_arrived('reference', t_ns, x_ref)
+            _, v_ref = self._decode(REFERENCE, data, 'velocity')
+            if v_ref is not None:
+                self._input_arrived('reference', t_ns, (x_ref, v_ref))
 
     def _on_feedforward(self, data):
         t_ns, v = self._decode(FEEDFORWARD, data, 'velocity')
@@ -141,8 +145,8 @@ class AdmittanceNode(Node):
         self._compute(t_ns, x_ref, ff, self._latest_state)
         self.latency.add((self._now_ns() - t_ns) * 1e-9)
 
-    def _compute(self, t_ns, x_ref, ff, x_d):
-        cmd = self.law.step(x_ref, x_d, ff[0], ff[1])
+    def _compute(self, t_ns, ref, ff, x_d):
+        cmd = self.law.step(ref[0], x_d, ff[0], ff[1], ref[1])
         u = cmd.velocity_m_s.tolist()
         if cmd.rejected or not all(map(math.isfinite, u)):
             self.rejected_inputs += 1
@@ -176,6 +180,7 @@ class AdmittanceNode(Node):
     def _health(self):
         values = {'mode': self.mode, 'controller': self.law.controller,
                   'blend': self.law.blend, 'cycles': self.cycles,
+                  'weights': ' '.join(f'{w:.3f}' for w in self.law.weights),
                   'rejected_inputs': self.rejected_inputs,
                   'watchdog_trips': self.watchdog_trips,
                   'stale_cycles': self.watchdog_cycles, 'bad_messages': self.bad_messages}

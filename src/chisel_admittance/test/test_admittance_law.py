@@ -2,13 +2,18 @@ import numpy as np
 import pytest
 
 from chisel_admittance.admittance_law import AdmittanceLaw
+from chisel_admittance.drive_inverse import DriveInverse
 from chisel_admittance.phase_lead import PhaseLead
 
 DT = 0.001
+T_M = (0.00493, 0.00491, 0.00576)
 
 
-def law(controller='two_dof', ramp=0.05):
-    return AdmittanceLaw(PhaseLead(3.0, 1.46, 0.42, DT), controller, 0.76, ramp)
+def law(controller='two_dof', ramp=0.05, model_following=False):
+    mf = (PhaseLead(30.0, 1.46, 0.42, DT), DriveInverse(T_M, 1.0, DT)) \
+        if model_following else None
+    return AdmittanceLaw(PhaseLead(3.0, 1.46, 0.42, DT), controller, 0.76, ramp,
+                         model_following=mf)
 
 
 def test_two_dof_is_feedforward_plus_phase_lead_of_the_error():
@@ -54,7 +59,7 @@ def test_switching_law_ramps_without_a_jump():
     # 50 cycles of ramp: each step moves at most 1/50 of the feedback (plus lag drift).
     assert max(steps) < feedback / 50 * 1.5
     assert previous == pytest.approx(0.05)
-    assert a.blend == 0.0
+    assert a.weights == (0.0, 1.0, 0.0)
 
 
 def test_unknown_controller_is_rejected():
@@ -62,3 +67,51 @@ def test_unknown_controller_is_rejected():
         law('pid')
     with pytest.raises(ValueError, match='controller'):
         law().select('pid')
+
+
+def test_model_following_is_drive_inverse_of_the_reference_plus_its_lead():
+    a = law('model_following', model_following=True)
+    v_ref = [0.01, 0.02, -0.03]
+    cmd = a.step([0.001, 0.0, 0.0], [0.0] * 3, [9.0] * 3, [9.0] * 3, v_ref)
+    # First cycle: no previous reference velocity (held), lag state 0: u = v_ref/K_m + k alpha e.
+    np.testing.assert_allclose(cmd.velocity_m_s, [0.01 + 30.0 * 1.46 * 0.001, 0.02, -0.03])
+    v_next = [0.02, 0.02, -0.03]
+    cmd = a.step([0.0] * 3, [0.0] * 3, [9.0] * 3, [9.0] * 3, v_next)
+    q = (1.0 - np.exp(-DT / 0.42)) * 0.001       # the lag state after e = 1 mm held
+    a_x = np.exp(-DT / T_M[0])
+    expected = (0.02 - a_x * 0.01) / (1.0 - a_x) + 30.0 * (1.0 - 1.46) * q
+    np.testing.assert_allclose(cmd.velocity_m_s, [expected, 0.02, -0.03], rtol=1e-12)
+
+
+def test_model_following_needs_its_parts_and_the_reference_velocity():
+    with pytest.raises(ValueError, match='controller must be one of two_dof, conventional,'):
+        law('model_following')
+    a = law(model_following=True)
+    with pytest.raises(ValueError, match='reference_velocity_m_s'):
+        a.step([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3)
+    cmd = a.step([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [np.nan, 0.0, 0.0])
+    assert cmd.rejected
+
+
+@pytest.mark.parametrize('first, second', [('two_dof', 'model_following'),
+                                           ('model_following', 'conventional'),
+                                           ('conventional', 'model_following')])
+def test_switching_to_and_from_model_following_ramps_without_a_jump(first, second):
+    a = law(first, ramp=0.05, model_following=True)
+    args = ([0.002] * 3, [0.0] * 3, [0.05] * 3, [0.04] * 3, [0.03] * 3)
+    commands = [a.step(*args).velocity_m_s[0] for _ in range(5)]
+    a.select(second)
+    # Halfway, change the mind: the weights still sum to 1.
+    for _ in range(25):
+        commands.append(a.step(*args).velocity_m_s[0])
+        assert sum(a.weights) == pytest.approx(1.0, abs=1e-12)
+    a.select(first)
+    for _ in range(80):
+        commands.append(a.step(*args).velocity_m_s[0])
+        assert sum(a.weights) == pytest.approx(1.0, abs=1e-12)
+    other = law(second, model_following=True)
+    difference = abs(commands[4] - [other.step(*args) for _ in range(5)][-1].velocity_m_s[0])
+    # A switch is spread over 50 cycles: no step is more than a 50th of the laws'
+    # difference (plus the lag states' drift over one cycle).
+    assert max(abs(np.diff(commands))) < difference / 50 * 1.5
+    assert a.blend == 1.0 and a.weights[a.available.index(first)] == 1.0
