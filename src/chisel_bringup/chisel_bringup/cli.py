@@ -10,9 +10,9 @@ import sys
 import time
 from pathlib import Path
 
-from chisel_admittance.admittance_law import CONTROLLERS
+from chisel_admittance.admittance_law import PAPER_CONTROLLERS
 
-from .cli_common import UserError, require_empty_dir
+from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers, require_empty_dir
 
 __all__ = ['main', 'UserError']
 
@@ -84,7 +84,7 @@ def cmd_sim(args):
     from .report import format_analysis
     from .simulator import simulate_to_bag
 
-    controllers = CONTROLLERS if args.controller == 'both' else (args.controller,)
+    controllers = expand_controllers(args.controller)
     out = Path(args.out or 'out/sim')
     for controller in controllers:
         config, operator = _load_operator(args, controller)
@@ -209,7 +209,7 @@ def cmd_demo(args):
     _load(args)  # validate the config and scenario before starting processes
     scenario = args.scenario or 'config/scenarios/default.yaml'
     results, runs = {}, []
-    for controller in CONTROLLERS[::-1]:  # conventional first, as the paper shows them
+    for controller in PAPER_CONTROLLERS[::-1]:  # conventional first, as the paper shows them
         run_dir = out / f'demo_{controller}'
         if run_dir.exists():
             shutil.rmtree(run_dir)  # the demo's own output from an earlier run
@@ -236,7 +236,8 @@ def build_parser():
 
     p = sub.add_parser('sim', help='in-process simulation of config + scenario, writes a bag')
     _common(p)
-    p.add_argument('--controller', choices=CONTROLLERS + ('both',), default='two_dof')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES, default='two_dof',
+                   help='one law, both (the paper\'s two) or all three (default: %(default)s)')
     p.add_argument('--force-bag', default=None,
                    help='take the operator force from this bag instead of the scenario')
     p.set_defaults(func=cmd_sim)

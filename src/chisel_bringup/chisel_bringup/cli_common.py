@@ -6,7 +6,21 @@ A module of its own so that ``python -m chisel_bringup.cli`` (where ``cli`` is
 
 from pathlib import Path
 
-__all__ = ['UserError', 'require_empty_dir']
+from chisel_admittance.admittance_law import CONTROLLERS, PAPER_CONTROLLERS
+
+__all__ = ['UserError', 'require_empty_dir', 'CONTROLLER_CHOICES', 'expand_controllers']
+
+#: ``--controller`` choices: one law, ``both`` (the paper's two) or ``all`` three.
+CONTROLLER_CHOICES = CONTROLLERS + ('both', 'all')
+
+
+def expand_controllers(choice):
+    """The laws a ``--controller`` choice runs, conventional first (as the paper shows them)."""
+    if choice == 'both':
+        return PAPER_CONTROLLERS[::-1]
+    if choice == 'all':
+        return PAPER_CONTROLLERS[::-1] + CONTROLLERS[2:]
+    return (choice,)
 
 
 class UserError(Exception):

@@ -1,4 +1,4 @@
-"""Frequency-domain design of the 2 DOF loop (paper section 7, Fig 11), with python-control.
+"""Frequency-domain design of the feedback loops (paper section 7, Fig 11), with python-control.
 
 Computing only (no matplotlib); ``chisel bode`` prints the margins and
 :func:`chisel_bringup.plot.plot_bode` draws a :class:`LoopDesign`.
@@ -12,6 +12,14 @@ Computing only (no matplotlib); ``chisel bode`` prints the margins and
   equal the closed forms of docs/design.md
   (:func:`chisel_bringup.sweep.analytic_velocity_response`) to rounding; the
   tests check that.
+* The model-following controller (docs/design.md, *The model-following
+  controller*): its open loop ``P_Dx C_mf``, and its closed loop in air, whose
+  feed-forward is the drive inverse ``(v_ref + T_m a_ref)/K_m`` with the
+  controller's own ``T_m``, ``K_m`` (equal to the drive's: ``s G_mf = s P_V``).
+* :func:`sampled_loop` and :func:`robustness`: the feedback loops as the 1 kHz
+  loop runs them (exact ZOH of Eq 8 and of the lead, ``z``-domain), with the
+  drive's ``T_m`` and ``K_m`` scaled and extra periods of delay; margins and
+  closed-loop poles over the perturbations of docs/design.md.
 * :func:`check_sweep` compares a measured :class:`~chisel_bringup.sweep.FrequencyResponse`
   with these closed loops (per point, on the axis it was measured on) against
   the tolerances of docs/design.md, *Acceptance figures* (0.5 dB, 5 degrees).
@@ -23,6 +31,7 @@ hundreds of rad/s; neither matters for this design.
 """
 
 from dataclasses import dataclass
+import warnings
 
 import control
 import numpy as np
@@ -32,8 +41,9 @@ from chisel_common.topics import AXES
 from .sweep import FrequencyResponse
 
 __all__ = ['StabilityMargins', 'LoopDesign', 'SweepCheck', 'loop_design',
-           'closed_loop_velocity', 'check_sweep', 'DEFAULT_DESIGN_FREQUENCIES_RAD_S',
-           'GAIN_TOLERANCE_DB', 'PHASE_TOLERANCE_DEG']
+           'closed_loop_velocity', 'check_sweep', 'sampled_loop', 'robustness', 'Robustness',
+           'DEFAULT_DESIGN_FREQUENCIES_RAD_S', 'GAIN_TOLERANCE_DB', 'PHASE_TOLERANCE_DEG',
+           'FEEDBACK_LAWS', 'PERTURBATIONS']
 
 #: Frequency grid of :func:`loop_design` [rad/s]: Fig 11's range and beyond 1/T_m.
 DEFAULT_DESIGN_FREQUENCIES_RAD_S = np.logspace(-2, 3, 501)
@@ -43,7 +53,15 @@ DEFAULT_DESIGN_FREQUENCIES_RAD_S = np.logspace(-2, 3, 501)
 GAIN_TOLERANCE_DB = 0.5
 PHASE_TOLERANCE_DEG = 5.0
 
-CLOSED_LOOPS = ('virtual_model', 'conventional', 'two_dof')
+CLOSED_LOOPS = ('virtual_model', 'conventional', 'two_dof', 'model_following')
+
+#: The laws with a position feedback, and the prefix of their lead's parameters.
+FEEDBACK_LAWS = {'two_dof': 'phase_lead', 'model_following': 'model_following'}
+
+#: docs/design.md, *The model-following controller*: the drive's time constant and
+#: gain scaled by these factors, and this many extra periods of loop delay (2 ms at 1 kHz).
+PERTURBATIONS = {'time_constant_scale': (0.7, 1.0, 1.3), 'gain_scale': (0.8, 1.0, 1.2),
+                 'extra_delay_s': (0.0, 0.001, 0.002)}
 
 
 @dataclass(frozen=True)
@@ -69,7 +87,10 @@ class StabilityMargins:
     @classmethod
     def of(cls, open_loop):
         """Margins of ``open_loop`` by :func:`control.stability_margins`."""
-        gm, pm, sm, wpc, wgc, wms = control.stability_margins(open_loop)
+        with warnings.catch_warnings():
+            # Discrete loops: python-control notes it evaluates on the unit circle.
+            warnings.filterwarnings('ignore', message='stability_margins: Falling back')
+            gm, pm, sm, wpc, wgc, wms = control.stability_margins(open_loop)
         return cls(float(gm), float(pm), float(wgc), float(wpc), float(sm), float(wms))
 
 
@@ -80,7 +101,9 @@ class LoopDesign:
     Responses are complex arrays over ``frequencies_rad_s``.
     ``velocity_responses`` holds, as :class:`~chisel_bringup.sweep.FrequencyResponse`
     ``v / F`` [(m/s)/N] in air, ``'virtual_model'`` (``s P_V``, what the drive
-    should do), ``'conventional'`` (``s G_conv``) and ``'two_dof'`` (``s G_2dof``).
+    should do), ``'conventional'`` (``s G_conv``), ``'two_dof'`` (``s G_2dof``) and
+    ``'model_following'`` (``s G_mf``). The ``mf_`` fields are the model-following
+    law's open loop ``P_Dx C_mf``.
     """
 
     axis: str
@@ -97,6 +120,9 @@ class LoopDesign:
     closed_loops: dict                            # name -> control.StateSpace, F -> v_d
     velocity_responses: dict                      # name -> FrequencyResponse
     parameters: dict                              # the block parameters used, SI units
+    mf_open_loop: control.TransferFunction = None  # P_Dx C_mf
+    mf_margins: StabilityMargins = None
+    mf_open_loop_response: np.ndarray = None
 
     def summary(self):
         """Margins and crossovers as a JSON-ready dict."""
@@ -106,7 +132,8 @@ class LoopDesign:
                     'gain_crossover_rad_s': x.gain_crossover_rad_s,
                     'phase_crossover_rad_s': x.phase_crossover_rad_s}
         return {'axis': self.axis, 'with_phase_lead': m(self.margins),
-                'gain_only': m(self.margins_gain_only)}
+                'gain_only': m(self.margins_gain_only),
+                'model_following': m(self.mf_margins)}
 
 
 @dataclass(frozen=True)
@@ -148,6 +175,10 @@ def _blocks(config, axis):
     m, c = model['air.mass_kg'], model['air.damping_ns_m']
     k, alpha, t = (adm['phase_lead.gain_per_s'], adm['phase_lead.alpha'],
                    adm['phase_lead.time_constant_s'])
+    k_mf, alpha_mf, t_mf = (adm['model_following.gain_per_s'], adm['model_following.alpha'],
+                            adm['model_following.time_constant_s'])
+    tm_mf = adm['model_following.drive_time_constant_s'][i]
+    km_mf = adm['model_following.drive_gain'][i]
     return axis, {
         # Eq 8: state (x, v), both measured.
         'drive': control.ss([[0.0, 1.0], [0.0, -1.0 / tm]], [[0.0], [km / tm]],
@@ -159,19 +190,31 @@ def _blocks(config, axis):
         # Eq 12 (air, Table 1 (b)): the proper model on the raw force gives the
         # reference; on F_v it is the conventional command. In air the modified
         # model (Eq 19) is the same system.
+        # a_ref = (F - c v_ref)/m too, for the model-following feed-forward.
         'reference': control.ss([[0.0, 1.0], [0.0, -c / m]], [[0.0], [1.0 / m]],
-                                np.eye(2), np.zeros((2, 1)),
-                                inputs='F', outputs=['x_ref', 'v_ref'], name='reference'),
+                                [[1.0, 0.0], [0.0, 1.0], [0.0, -c / m]], [[0.0], [0.0], [1.0 / m]],
+                                inputs='F', outputs=['x_ref', 'v_ref', 'a_ref'],
+                                name='reference'),
         'feedforward': control.ss([[0.0, 1.0], [0.0, -c / m]], [[0.0], [1.0 / m]],
                                   np.eye(2), np.zeros((2, 1)),
                                   inputs='F_v', outputs=['x_ff', 'v_ff'], name='feedforward'),
         # Eq 18.
         'phase_lead': control.tf([k * alpha * t, k], [t, 1.0],
                                  inputs='e', outputs='u_fb', name='phase_lead'),
+        'mf_lead': control.tf([k_mf * alpha_mf * t_mf, k_mf], [t_mf, 1.0],
+                              inputs='e', outputs='u_fb', name='mf_lead'),
+        # The drive inverse of the model-following law, with its own T_m, K_m.
+        'inverse': control.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
+                              [[1.0 / km_mf, tm_mf / km_mf]], inputs=['v_ref', 'a_ref'],
+                              outputs='u_ff', name='inverse'),
         'params': {'drive.time_constant_s': tm, 'drive.gain': km,
                    'low_pass.cutoff_rad_s': w_f, 'air.mass_kg': m, 'air.damping_ns_m': c,
                    'phase_lead.gain_per_s': k, 'phase_lead.alpha': alpha,
-                   'phase_lead.time_constant_s': t},
+                   'phase_lead.time_constant_s': t,
+                   'model_following.gain_per_s': k_mf, 'model_following.alpha': alpha_mf,
+                   'model_following.time_constant_s': t_mf,
+                   'model_following.drive_time_constant_s': tm_mf,
+                   'model_following.drive_gain': km_mf},
     }
 
 
@@ -182,7 +225,7 @@ def closed_loop_velocity(config, controller, axis=None):
     ----------
     config : dict
         From :func:`chisel_bringup.config.load_config`.
-    controller : {'two_dof', 'conventional', 'virtual_model'}
+    controller : {'two_dof', 'conventional', 'model_following', 'virtual_model'}
         ``'virtual_model'`` is the ideal: the reference ``v[P_V(F)]`` itself.
     axis : str, optional
         Default: the chiseling axis.
@@ -208,8 +251,15 @@ def closed_loop_velocity(config, controller, axis=None):
         return control.interconnect(
             [b['low_pass'], b['reference'], b['feedforward'], err, b['phase_lead'], cmd,
              b['drive']], inputs='F', outputs='v_d', check_unused=False)
-    raise ValueError("controller must be 'two_dof', 'conventional' or 'virtual_model',"
-                     f' got {controller!r}')
+    if controller == 'model_following':
+        # u = (v_ref + T_m a_ref)/K_m + C_mf (x[P_V(F)] - x_d).
+        err = control.summing_junction(inputs=['x_ref', '-x_d'], output='e', name='e_sum')
+        cmd = control.summing_junction(inputs=['u_ff', 'u_fb'], output='u', name='u_sum')
+        return control.interconnect(
+            [b['reference'], b['inverse'], err, b['mf_lead'], cmd, b['drive']],
+            inputs='F', outputs='v_d', check_unused=False)
+    raise ValueError("controller must be 'two_dof', 'conventional', 'model_following' or"
+                     f" 'virtual_model', got {controller!r}")
 
 
 def _response(system, frequencies_rad_s):
@@ -244,13 +294,118 @@ def loop_design(config, axis=None, frequencies_rad_s=None):
     lead = control.tf(b['phase_lead'].num[0][0], b['phase_lead'].den[0][0])
     open_loop = p_dx * lead
     gain_only = p_dx * p['phase_lead.gain_per_s']
+    mf_open_loop = p_dx * control.tf(b['mf_lead'].num[0][0], b['mf_lead'].den[0][0])
     closed = {name: closed_loop_velocity(config, name, axis) for name in CLOSED_LOOPS}
     responses = {name: FrequencyResponse(name, w, (axis,) * w.size, _response(sys, w))
                  for name, sys in closed.items()}
     return LoopDesign(axis, w, p_dx, lead, open_loop, gain_only,
                       StabilityMargins.of(open_loop), StabilityMargins.of(gain_only),
                       _response(open_loop, w), _response(gain_only, w), _response(lead, w),
-                      closed, responses, dict(p))
+                      closed, responses, dict(p), mf_open_loop,
+                      StabilityMargins.of(mf_open_loop), _response(mf_open_loop, w))
+
+
+def sampled_loop(config, controller, axis=None, time_constant_scale=1.0, gain_scale=1.0,
+                 extra_delay_s=0.0):
+    """The open loop of a law's position feedback as the 1 kHz loop runs it.
+
+    ``L(z) = P_Dx(z) C(z) z^-n``: ``P_Dx(z)`` the exact ZOH of Eq 8 (command held
+    over a period, position measured at the next sample: one period from command
+    to measurement), ``C(z) = k alpha + k (1 - alpha) (1 - a)/(z - a)``,
+    ``a = exp(-dt/T)``, as :class:`~chisel_admittance.phase_lead.PhaseLead`
+    computes it, and ``n`` extra periods of delay.
+
+    Parameters
+    ----------
+    config : dict
+        From :func:`chisel_bringup.config.load_config`.
+    controller : {'two_dof', 'model_following'}
+    axis : str, optional
+        Default: the chiseling axis.
+    time_constant_scale, gain_scale : float
+        The drive's ``T_m`` and ``K_m`` times these (> 0); the controller keeps its own.
+    extra_delay_s : float
+        Extra loop delay [s], >= 0, a whole number of control periods.
+
+    Returns
+    -------
+    control.TransferFunction
+        Discrete time, sample time the control period.
+    """
+    if controller not in FEEDBACK_LAWS:
+        raise ValueError(f"controller must be one of {', '.join(FEEDBACK_LAWS)},"
+                         f' got {controller!r}')
+    for name, value in (('time_constant_scale', time_constant_scale),
+                        ('gain_scale', gain_scale)):
+        if not (np.isfinite(value) and value > 0.0):
+            raise ValueError(f'{name} must be finite and > 0, got {value}')
+    axis, i = _axis_index(config, axis)
+    dt = config['drive_sim']['control_period_s']
+    periods = extra_delay_s / dt
+    if not (np.isfinite(periods) and periods >= 0.0 and abs(periods - round(periods)) < 1e-9):
+        raise ValueError(f'extra_delay_s must be a whole number (>= 0) of control periods'
+                         f' ({dt:g} s), got {extra_delay_s}')
+    tm = config['drive_sim']['time_constant_s'][i] * time_constant_scale
+    km = config['drive_sim']['gain'][i] * gain_scale
+    drive = control.ss([[0.0, 1.0], [0.0, -1.0 / tm]], [[0.0], [km / tm]], [[1.0, 0.0]], [[0.0]])
+    p_dx = control.ss2tf(control.sample_system(drive, dt, 'zoh'))
+    prefix = FEEDBACK_LAWS[controller]
+    adm = config['admittance']
+    k, alpha = adm[f'{prefix}.gain_per_s'], adm[f'{prefix}.alpha']
+    a = np.exp(-dt / adm[f'{prefix}.time_constant_s'])
+    lead = control.tf([k * alpha, -k * alpha * a + k * (1.0 - alpha) * (1.0 - a)], [1.0, -a], dt)
+    delay = control.tf([1.0], [1.0] + [0.0] * int(round(periods)), dt)
+    return p_dx * lead * delay
+
+
+@dataclass(frozen=True)
+class Robustness:
+    """A law's sampled feedback loop over the drive perturbations of :data:`PERTURBATIONS`.
+
+    ``cases`` holds one dict per combination: the scales, the extra delay, the
+    :class:`StabilityMargins` and the largest closed-loop pole radius (< 1: stable).
+    """
+
+    controller: str
+    axis: str
+    nominal: StabilityMargins          # no perturbation, no extra delay
+    cases: list
+
+    @property
+    def stable(self):
+        """Every perturbed closed loop has its poles inside the unit circle."""
+        return all(c['pole_radius'] < 1.0 for c in self.cases)
+
+    def worst(self, key):
+        """The case with the smallest ``'phase_margin_deg'`` or ``'gain_margin_db'``."""
+        return min(self.cases, key=lambda c: getattr(c['margins'], key))
+
+
+def robustness(config, controller, axis=None, perturbations=None):
+    """Margins and closed-loop poles of :func:`sampled_loop` over the perturbations.
+
+    Parameters
+    ----------
+    perturbations : dict, optional
+        Default :data:`PERTURBATIONS`: every combination of its three lists.
+
+    Returns
+    -------
+    Robustness
+    """
+    grid = dict(PERTURBATIONS, **(perturbations or {}))
+    axis, _ = _axis_index(config, axis)
+    cases = []
+    for ts in grid['time_constant_scale']:
+        for gs in grid['gain_scale']:
+            for delay in grid['extra_delay_s']:
+                loop = sampled_loop(config, controller, axis, ts, gs, delay)
+                poles = control.feedback(loop, 1).poles()
+                cases.append({'time_constant_scale': ts, 'gain_scale': gs,
+                              'extra_delay_s': delay, 'margins': StabilityMargins.of(loop),
+                              'pole_radius': float(np.max(np.abs(poles)))})
+    nominal = StabilityMargins.of(sampled_loop(config, controller, axis))
+    return Robustness(controller, axis, nominal, cases)
 
 
 def check_sweep(config, measured, gain_tolerance_db=GAIN_TOLERANCE_DB,

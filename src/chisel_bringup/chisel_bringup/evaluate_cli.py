@@ -7,7 +7,7 @@ subcommands start fast.
 import os
 from pathlib import Path
 
-from .cli_common import UserError, require_empty_dir
+from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers, require_empty_dir
 
 __all__ = ['register']
 
@@ -35,8 +35,7 @@ def cmd_evaluate(args):
     if not members:
         raise UserError(f'{args.family}: the family has no members')
     out = require_empty_dir(Path(args.out or f'out/evaluate/{family.name}'))
-    controllers = ('conventional', 'two_dof') if args.controller == 'both' \
-        else (args.controller,)
+    controllers = expand_controllers(args.controller)
     doc = evaluate_family(config, members, controllers, jobs=args.jobs,
                           progress=progress_line())
     doc['family'] = {'name': family.name, 'description': family.description,
@@ -45,11 +44,12 @@ def cmd_evaluate(args):
     doc['config'] = str(args.config)
     paths = write_scorecard(doc, out, members)
     paths['png'] = plot_scorecard(doc, out / 'scorecard.png')
-    for phase, entry in doc['summary'].get('two_dof', {}).items():
-        p, v = entry.get('position'), entry.get('velocity')
-        print(f'{phase:<12} 2 DOF / conventional RMS: position {p["wins"]}/{p["members"]}'
-              f' won, median {p["median_ratio"]:.3f}; velocity {v["wins"]}/{v["members"]}'
-              f' won, median {v["median_ratio"]:.3f}')
+    for controller, per_phase in doc['summary'].items():
+        for phase, entry in per_phase.items():
+            p, v = entry.get('position'), entry.get('velocity')
+            print(f'{phase:<12} {controller} / conventional RMS: position'
+                  f' {p["wins"]}/{p["members"]} won, median {p["median_ratio"]:.3f};'
+                  f' velocity {v["wins"]}/{v["members"]} won, median {v["median_ratio"]:.3f}')
     print(f'chisel evaluate: {len(members)} members x {len(controllers)} controllers in'
           f' {doc["wall_s"]:.1f} s ({args.jobs} jobs) -> '
           + ', '.join(str(paths[k]) for k in ('json', 'csv', 'md', 'png')))
@@ -63,7 +63,8 @@ def register(sub):
     p.add_argument('family', metavar='FAMILY', help='family YAML (config/scenarios/families/)')
     p.add_argument('--config', default=DEFAULT_CONFIG,
                    help='ROS 2 parameter file (default: %(default)s)')
-    p.add_argument('--controller', choices=('conventional', 'two_dof', 'both'), default='both')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES, default='both',
+                   help='one law, both (the paper\'s two) or all three (default: %(default)s)')
     p.add_argument('--out', default=None,
                    help='output directory, new or empty (default: out/evaluate/NAME)')
     p.add_argument('--jobs', type=int, default=os.cpu_count() or 1,

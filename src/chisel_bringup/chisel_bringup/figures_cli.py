@@ -6,9 +6,7 @@ other subcommands start fast.
 
 import math
 
-from chisel_admittance.admittance_law import CONTROLLERS
-
-from .cli_common import UserError
+from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers
 
 __all__ = ['register']
 
@@ -85,6 +83,25 @@ def cmd_bode(args):
           f' T = {adm["phase_lead.time_constant_s"]:g} s')
     print(_format_margins('P_Dx C (with phase lead)', design.margins))
     print(_format_margins('P_Dx k (gain only)', design.margins_gain_only))
+    print(f'model following: C_mf with k = {adm["model_following.gain_per_s"]:g} 1/s,'
+          f' alpha = {adm["model_following.alpha"]:g},'
+          f' T = {adm["model_following.time_constant_s"]:g} s')
+    print(_format_margins('P_Dx C_mf', design.mf_margins))
+    from .design import FEEDBACK_LAWS, robustness
+    dt = config['drive_sim']['control_period_s']
+    print(f'sampled at {1.0 / dt:g} Hz (exact ZOH; worst over T_m x0.7..1.3, K_m x0.8..1.2,'
+          ' extra delay 0..2 ms):')
+    for law in FEEDBACK_LAWS:
+        r = robustness(config, law, axis=design.axis)
+        print(_format_margins(f'{law} nominal', r.nominal))
+        for key in ('phase_margin_deg', 'gain_margin_db'):
+            w = r.worst(key)
+            print(_format_margins(f'{law} worst {key[:5].rstrip("_")} m.', w['margins'])
+                  + f'   (T_m x{w["time_constant_scale"]:g}, K_m x{w["gain_scale"]:g},'
+                  f' +{w["extra_delay_s"] * 1e3:g} ms)')
+        print(f'{law}: {"stable" if r.stable else "UNSTABLE"} in all {len(r.cases)} cases'
+              f' (largest closed-loop pole radius'
+              f' {max(c["pole_radius"] for c in r.cases):.6f})')
     if args.output:
         from .plot import plot_bode
         print(f'chisel bode: -> {plot_bode(design, _output(args.output))}')
@@ -115,7 +132,7 @@ def cmd_sweep(args):
     w = _frequencies(args.frequencies or DEFAULT_FREQUENCIES_RAD_S, dt)
     if not (math.isfinite(args.settle_s) and args.settle_s >= 0.0):
         raise _user_error(f'--settle-s must be >= 0, got {args.settle_s:g}')
-    controllers = CONTROLLERS[::-1] if args.controller == 'both' else (args.controller,)
+    controllers = expand_controllers(args.controller)
     checks = []
     print(f"{'controller':<14}{'w rad/s':>9}{'axis':>5}{'gain dB':>10}{'analytic':>10}"
           f"{'diff':>8}{'phase deg':>11}{'analytic':>10}{'diff':>8}  ok")
@@ -171,7 +188,7 @@ def register(sub):
     p = sub.add_parser('sweep', help='measured vs analytic closed-loop response in air')
     p.add_argument('--config', default=DEFAULT_CONFIG,
                    help='ROS 2 parameter file (default: %(default)s)')
-    p.add_argument('--controller', choices=('both',) + CONTROLLERS, default='both')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES, default='all')
     p.add_argument('--frequencies', type=float, nargs='+', default=None, metavar='W',
                    help='frequencies [rad/s] (default: 0.1 0.2 0.5 1 2 5 10 20 30, about 25 s;'
                    ' the lowest sets the run length)')

@@ -3,9 +3,8 @@
 import json
 from pathlib import Path
 
-from chisel_admittance.admittance_law import CONTROLLERS
 
-from .cli_common import UserError, require_empty_dir
+from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers, require_empty_dir
 from .graph import SHAPES
 
 __all__ = ['register']
@@ -18,7 +17,7 @@ def register(sub):
     p.add_argument('--config', default='config/chisel.yaml')
     p.add_argument('--scenario', default='config/scenarios/default.yaml')
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
-    p.add_argument('--controller', choices=CONTROLLERS + ('both',), default='two_dof')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES, default='two_dof')
     p.add_argument('--out', default='out/graph',
                    help='run directory (bag/, logs/); with --controller both, one per controller')
     p.add_argument('--duration', type=float, default=None, metavar='S',
@@ -79,11 +78,11 @@ def run_and_summarize(config, scenario, controller, mode, out, duration=None, fo
 
 
 def cmd_graph(args):
-    """Run the graph on a scenario with one or both controllers."""
+    """Run the graph on a scenario with one, the paper's two or all three controllers."""
     from .report import format_analysis, format_comparison
     from .timing import format_timing
 
-    controllers = CONTROLLERS[::-1] if args.controller == 'both' else (args.controller,)
+    controllers = expand_controllers(args.controller)
     out = require_empty_dir(args.out)
     analyses = {}
     for controller in controllers:
@@ -100,9 +99,9 @@ def cmd_graph(args):
               + ', '.join(f'{n} {c:.2f}' for n, c in result.cpu_s.items() if c is not None))
         print(format_analysis(analysis))
         print(format_timing(timing))
-    if len(controllers) == 2:
-        print('== comparison (the paper: 2 DOF tracks the virtual model closer)')
-        print(format_comparison(analyses['conventional'], analyses['two_dof']))
+    for other in controllers[1:] if controllers[0] == 'conventional' else ():
+        print(f'== comparison: {other} / conventional')
+        print(format_comparison(analyses['conventional'], analyses[other]))
     return 0
 
 

@@ -32,6 +32,7 @@ DESIGN_FIGSIZE_IN = (16.0, 10.0)
 # Okabe-Ito colours, distinguishable with the common colour-vision deficiencies.
 RUN_COLORS = ('#D55E00', '#0072B2')          # first run (conventional), second (2 DOF)
 IDEAL_COLOR = '#222222'
+MF_COLOR = '#CC79A7'                           # the model-following controller
 RAW_FORCE_COLOR = '#777777'
 FILTERED_FORCE_COLOR = '#009E73'
 PHASE_COLORS = {'movement': '#FFFFFF', 'contact': '#DCEFD9',
@@ -363,7 +364,9 @@ def plot_bode(design, path):
     loops = ((design.open_loop_response, design.margins, RUN_COLORS[1], '-',
               'P_Dx·C (with phase lead)'),
              (design.open_loop_gain_only_response, design.margins_gain_only, RUN_COLORS[0],
-              '--', 'P_Dx·k (gain only)'))
+              '--', 'P_Dx·k (gain only)'),
+             (design.mf_open_loop_response, design.mf_margins, MF_COLOR, '-',
+              'P_Dx·C_mf (model following)'))
     for resp, margins, color, ls, name in loops:
         g_ol.semilogx(w, 20 * np.log10(np.abs(resp)), color=color, ls=ls, lw=2,
                       label=f'{name}: {_fmt_margin(margins)}')
@@ -396,7 +399,8 @@ def plot_bode(design, path):
 
     curves = (('virtual_model', IDEAL_COLOR, (0, (5, 3)), 'ideal: virtual model s·P_V'),
               ('conventional', RUN_COLORS[0], '-', 'conventional s·G_conv'),
-              ('two_dof', RUN_COLORS[1], '-', '2 DOF s·G_2dof'))
+              ('two_dof', RUN_COLORS[1], '-', '2 DOF s·G_2dof'),
+              ('model_following', MF_COLOR, ':', 'model following s·G_mf'))
     for name, color, ls, label in curves:
         resp = design.velocity_responses[name].response
         g_cl.semilogx(w, 20 * np.log10(np.abs(resp)), color=color, ls=ls, lw=2, label=label)

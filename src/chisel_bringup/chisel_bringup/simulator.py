@@ -94,7 +94,7 @@ class Simulation:
                 sample = operator.sample(k, k * dt_s, x_d, v_d)
             out = model.step(sample[:3], x_d)
             cmd = law.step(out.reference_position_m, x_d, out.feedforward_velocity_m_s,
-                           out.proper_feedforward_velocity_m_s)
+                           out.proper_feedforward_velocity_m_s, out.reference_velocity_m_s)
             drive.step(cmd.velocity_m_s, 0.0 if disturbance is None else disturbance[k])
             run.t_ns[k] = t_ns
             run.wrench[k] = sample

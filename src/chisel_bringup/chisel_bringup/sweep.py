@@ -42,11 +42,14 @@ class FrequencyResponse:
 
 
 def analytic_velocity_response(config, controller, frequencies_rad_s, axis='y'):
-    """``s G(s)`` at ``s = j w`` for the conventional or 2 DOF loop in air.
+    """``s G(s)`` at ``s = j w`` for the conventional, 2 DOF or model-following loop in air.
 
-    ``G_conv = P_Dv L_F P_V`` and
-    ``G_2dof = (P_Dv L_F P~_V + P_Dx C P_V) / (1 + P_Dx C)`` with the air
-    situation (Table 1 (b): ``P_V = P~_V = 1/(m s^2 + c s)``).
+    ``G_conv = P_Dv L_F P_V``,
+    ``G_2dof = (P_Dv L_F P~_V + P_Dx C P_V) / (1 + P_Dx C)`` and
+    ``G_mf = (P_Dv D^-1 + P_Dx C_mf) P_V / (1 + P_Dx C_mf)`` with the drive
+    inverse ``D^-1 = (T_m' s + 1)/K_m'`` on the controller's own ``T_m'``, ``K_m'``
+    (equal to the drive's: ``G_mf = P_V``), in the air situation (Table 1 (b):
+    ``P_V = P~_V = 1/(m s^2 + c s)``).
     """
     i = AXES.index(axis)
     drive, model, adm = config['drive_sim'], config['virtual_model'], config['admittance']
@@ -64,8 +67,16 @@ def analytic_velocity_response(config, controller, frequencies_rad_s, axis='y'):
         g = p_dv * l_f * p_v
     elif controller == 'two_dof':
         g = (p_dv * l_f * p_v + p_dx * c * p_v) / (1.0 + p_dx * c)
+    elif controller == 'model_following':
+        k, alpha, t = (adm['model_following.gain_per_s'], adm['model_following.alpha'],
+                       adm['model_following.time_constant_s'])
+        c = k * (1.0 + alpha * t * s) / (1.0 + t * s)
+        inverse = (adm['model_following.drive_time_constant_s'][i] * s + 1.0) \
+            / adm['model_following.drive_gain'][i]
+        g = (p_dv * inverse + p_dx * c) * p_v / (1.0 + p_dx * c)
     else:
-        raise ValueError(f"controller must be 'two_dof' or 'conventional', got {controller!r}")
+        raise ValueError("controller must be 'two_dof', 'conventional' or 'model_following',"
+                         f' got {controller!r}')
     return s * g
 
 

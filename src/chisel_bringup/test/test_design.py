@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from chisel_bringup.config import load_config
-from chisel_bringup.design import check_sweep, closed_loop_velocity, loop_design
+from chisel_bringup.design import (check_sweep, closed_loop_velocity, loop_design, robustness,
+                                   sampled_loop)
 from chisel_bringup.sweep import FrequencyResponse, analytic_velocity_response
 
 from conftest import CONFIG
@@ -84,7 +85,7 @@ def test_open_loop_responses_are_the_products(config, design):
 
 
 @pytest.mark.parametrize('axis', ['x', 'y', 'z'])
-@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
 def test_block_diagrams_equal_the_spec_formulas(config, controller, axis):
     # control.interconnect of Fig 2 / Fig 12 against the closed forms in docs/design.md.
     w = np.logspace(-2, 3, 301)
@@ -124,7 +125,81 @@ def test_check_sweep_compares_each_point_on_its_own_axis(config):
     assert abs(np.degrees(np.angle(exact[2] / y_only))) > 1.0
 
 
+def _mf_params(config, axis='y'):
+    i = 'xyz'.index(axis)
+    adm = config['admittance']
+    return (config['drive_sim']['time_constant_s'][i], config['drive_sim']['gain'][i],
+            adm['model_following.gain_per_s'], adm['model_following.alpha'],
+            adm['model_following.time_constant_s'])
+
+
+def test_model_following_crossover_and_margins(config, design):
+    tm, km, k, alpha, t = _mf_params(config)
+    wc = _crossover([tm**2 * t**2, tm**2 + t**2, 1.0 - (km * k * alpha * t)**2, -(km * k)**2])
+    phase = -90.0 + np.degrees(-np.arctan(tm * wc) + np.arctan(alpha * t * wc)
+                               - np.arctan(t * wc))
+    assert design.mf_margins.gain_crossover_rad_s == pytest.approx(wc, rel=1e-6)
+    assert design.mf_margins.phase_margin_deg == pytest.approx(180.0 + phase, abs=1e-5)
+    # docs/design.md, "The model-following controller": PM >= 45 deg, ten times the
+    # paper's bandwidth.
+    assert 180.0 + phase >= 45.0 and wc > 10 * design.margins.gain_crossover_rad_s
+
+
+def test_model_following_in_air_is_the_virtual_model(config, design):
+    # With the controller's T_m, K_m equal to the drive's, P_Dv D^-1 = 1 and G_mf = P_V.
+    np.testing.assert_allclose(design.velocity_responses['model_following'].response,
+                               design.velocity_responses['virtual_model'].response, rtol=1e-9)
+    # With a wrong drive model it is not (the check can fail).
+    off = {n: dict(p) for n, p in config.items()}
+    off['admittance']['model_following.drive_time_constant_s'] = (0.01, 0.01, 0.01)
+    w = np.array([30.0])
+    ratio = analytic_velocity_response(off, 'model_following', w)[0] \
+        / analytic_velocity_response(off, 'conventional', w)[0]
+    assert abs(ratio - 1.0) > 0.05
+
+
+@pytest.mark.parametrize('controller', ['two_dof', 'model_following'])
+def test_sampled_loop_is_the_zoh_of_the_drive_times_the_discrete_lead(config, controller):
+    dt = config['drive_sim']['control_period_s']
+    tm, km, k, alpha, t = (_mf_params if controller == 'model_following' else _params)(config)
+    loop = sampled_loop(config, controller, time_constant_scale=1.3, gain_scale=0.8,
+                        extra_delay_s=2 * dt)
+    tm, km = 1.3 * tm, 0.8 * km
+    w = np.logspace(-1, np.log10(np.pi / dt) - 0.01, 200)
+    z = np.exp(1j * w * dt)
+    a = np.exp(-dt / tm)
+    # x' = x + T(1-a) v + K(dt - T(1-a)) u,  v' = a v + K(1-a) u.
+    p_dx = (km * (dt - tm * (1 - a)) + tm * (1 - a) * km * (1 - a) / (z - a)) / (z - 1)
+    b = np.exp(-dt / t)
+    lead = k * alpha + k * (1 - alpha) * (1 - b) / (z - b)
+    expected = p_dx * lead * z**-2
+    np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), expected, rtol=1e-8)
+
+
+def test_margins_of_the_sampled_loops_and_their_robustness(config):
+    # docs/design.md: PM >= 45 deg and GM >= 10 dB on the nominal 1 kHz loop; stable
+    # with T_m +-30 %, K_m +-20 % and up to 2 ms of extra delay.
+    for controller in ('two_dof', 'model_following'):
+        r = robustness(config, controller)
+        assert r.nominal.phase_margin_deg >= 45.0 and r.nominal.gain_margin_db >= 10.0
+        assert r.stable and len(r.cases) == 27
+        worst = r.worst('gain_margin_db')
+        assert worst['margins'].gain_margin_db > 0.0
+        assert (worst['time_constant_scale'], worst['gain_scale'], worst['extra_delay_s']) \
+            == (1.3, 1.2, 0.002)
+    # The grid can find an unstable loop: 30 times the gain goes unstable with 2 ms more.
+    hot = {n: dict(p) for n, p in config.items()}
+    hot['admittance']['model_following.gain_per_s'] = 900.0
+    assert not robustness(hot, 'model_following').stable
+
+
 def test_bad_arguments(config):
+    with pytest.raises(ValueError, match='extra_delay_s'):
+        sampled_loop(config, 'two_dof', extra_delay_s=0.0005)
+    with pytest.raises(ValueError, match='gain_scale'):
+        sampled_loop(config, 'two_dof', gain_scale=0.0)
+    with pytest.raises(ValueError, match='controller'):
+        sampled_loop(config, 'conventional')
     with pytest.raises(ValueError, match='frequencies_rad_s'):
         loop_design(config, frequencies_rad_s=[1.0, -2.0])
     with pytest.raises(ValueError, match='axis'):

@@ -1,4 +1,4 @@
-"""Acceptance figures (docs/design.md): the simulated loop in air matches s G_conv, s G_2dof."""
+"""Acceptance figures (docs/design.md): the simulated loop in air matches s G_conv, s G_2dof, s G_mf."""
 
 import numpy as np
 import pytest
@@ -14,7 +14,7 @@ def config():
     return load_config(CONFIG)
 
 
-@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
 def test_closed_loop_velocity_response_matches_analytic(config, controller):
     freqs = np.array([0.1, 0.3, 1.0, 3.0, 10.0, 30.0])
     measured = measure_velocity_response(config, controller, freqs)
