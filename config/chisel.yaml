@@ -34,6 +34,12 @@
       hysteresis_n: 2.0
       advance_slope_m_per_n: 6.38e-5   # Eq 15
       advance_offset_m: -3.81e-4
+    workspace:                     # walls 5 mm before the drive's hard stops (docs/design.md)
+      walls: true
+      min_m: [-0.14, -0.14, -0.14]
+      max_m: [0.14, 0.14, 0.14]
+      stiffness_n_m: 1.0e5
+      damping_ns_m: 900.0
     force_range_n: 2000.0
 
 /chisel/admittance:

@@ -64,10 +64,13 @@ class ChiselingModel:
         Largest plausible force magnitude; a sample beyond it, or non-finite,
         is rejected and the last good sample is used instead (docs/design.md, *Safety*).
     num_axes : int
+    walls : Walls, optional
+        Workspace walls of all three models (docs/design.md, *Workspace walls*).
     """
 
     def __init__(self, contact, air, cutoff_rad_s, dt_s, chiseling_axis=1,
-                 blow_detector=None, supported_object=None, force_range_n=2000.0, num_axes=3):
+                 blow_detector=None, supported_object=None, force_range_n=2000.0, num_axes=3,
+                 walls=None):
         if not 0 <= chiseling_axis < num_axes:
             raise ValueError(f'chiseling_axis must be in [0, {num_axes}), got {chiseling_axis}')
         if not force_range_n > 0.0:
@@ -77,9 +80,9 @@ class ChiselingModel:
         self.low_pass = LowPassFilter(cutoff_rad_s, dt_s, num_axes)
         self.blow_detector = blow_detector or BlowDetector()
         self.supported_object = supported_object or SupportedObject()
-        self.reference = VirtualModel(contact, air, dt_s, num_axes)
-        self.feedforward = VirtualModel(contact, air, dt_s, num_axes, modified=True)
-        self.proper_feedforward = VirtualModel(contact, air, dt_s, num_axes)
+        self.reference = VirtualModel(contact, air, dt_s, num_axes, walls=walls)
+        self.feedforward = VirtualModel(contact, air, dt_s, num_axes, modified=True, walls=walls)
+        self.proper_feedforward = VirtualModel(contact, air, dt_s, num_axes, walls=walls)
         self._num_axes = num_axes
         self.reset(np.zeros(num_axes))
 

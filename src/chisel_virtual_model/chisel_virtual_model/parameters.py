@@ -5,7 +5,7 @@ from chisel_common.topics import AXES
 
 from .chiseling import ChiselingModel
 from .supported_object import BlowDetector, SupportedObject
-from .virtual_model import ModelParameters
+from .virtual_model import ModelParameters, Walls
 
 __all__ = ['VIRTUAL_MODEL_PARAMETERS', 'make_chiseling_model']
 
@@ -43,6 +43,17 @@ VIRTUAL_MODEL_PARAMETERS = (
               ' chisel held lightly against the tissue bounces by about 10 um about its'
               ' surface (docs/design.md, "Blows, the supported object, the situation").',
               min=0.0, max=1e-3),
+    ParamSpec('workspace.walls', True,
+              'Workspace walls at the travel ends in every model (docs/design.md).',
+              read_only=True),
+    ParamSpec('workspace.min_m', (-0.14, -0.14, -0.14),
+              'Lower wall per axis x, y, z [m] (5 mm before the drive\'s hard stop).',
+              min=-0.29, max=0.29, read_only=True),
+    ParamSpec('workspace.max_m', (0.14, 0.14, 0.14), 'Upper wall per axis x, y, z [m].',
+              min=-0.29, max=0.29, read_only=True),
+    ParamSpec('workspace.stiffness_n_m', 1.0e5, 'Wall stiffness [N/m].', max=1e9, **_POS),
+    ParamSpec('workspace.damping_ns_m', 900.0,
+              'Wall damping [N s/m] (with the air mass, about critical).', min=0.0, max=1e9),
     ParamSpec('force_range_n', 2000.0,
               'Sensor range [N]: samples beyond it, or non-finite, are rejected.',
               max=1e6, **_POS),
@@ -68,9 +79,12 @@ def make_chiseling_model(params):
         tissue = SupportedObject(params['tissue.width_m'], params['blow.advance_slope_m_per_n'],
                                  params['blow.advance_offset_m'],
                                  contact_tolerance_m=params['blow.contact_tolerance_m'])
+        walls = Walls(params['workspace.min_m'], params['workspace.max_m'],
+                      params['workspace.stiffness_n_m'], params['workspace.damping_ns_m']) \
+            if params['workspace.walls'] else None
         return ChiselingModel(contact, air, params['low_pass.cutoff_rad_s'],
                               params['control_period_s'],
                               AXES.index(params['chiseling_axis']), blows, tissue,
-                              params['force_range_n'])
+                              params['force_range_n'], walls=walls)
     except ValueError as exc:
         raise ParameterError(f'virtual_model: {exc}') from None

@@ -7,6 +7,14 @@ period the model is an LTI system in ``(x - z, v)`` driven by the held force:
 advanced with its exact ZOH equivalent. The discretization of both situations is computed once, at
 construction; switching only selects which one applies, and the states ``x``
 and ``v`` carry over unchanged.
+
+Workspace walls (docs/design.md, *Workspace walls*): optionally each model
+meets a stiff spring-damper wall at each end of the device's travel, a few
+millimetres before the drive's hard stops. Over a period in which the model's
+own position at ``t_k`` lies beyond a wall, the model is advanced in
+``(x - wall, v)`` with the air mass, the air damping plus the wall's and the
+wall's stiffness (a third situation, discretized up front like the others);
+inside the walls nothing changes.
 """
 
 from dataclasses import dataclass
@@ -16,7 +24,7 @@ import numpy as np
 from chisel_common.lti import zoh_discretize
 from chisel_common.vectors import array_view, as_floats
 
-__all__ = ['ModelParameters', 'VirtualModel']
+__all__ = ['ModelParameters', 'VirtualModel', 'Walls']
 
 
 @dataclass(frozen=True)
@@ -57,6 +65,39 @@ class ModelParameters:
         return phi, gamma[:, 0]
 
 
+@dataclass(frozen=True)
+class Walls:
+    """The workspace walls: where they are and how stiff.
+
+    Attributes
+    ----------
+    min_m, max_m : tuple of float
+        Lower and upper wall per axis [m], ``min_m < max_m``.
+    stiffness_n_m : float
+        Wall spring [N/m], > 0.
+    damping_ns_m : float
+        Wall damper [N s/m], >= 0 (added to the air damping while beyond a wall).
+    """
+
+    min_m: tuple
+    max_m: tuple
+    stiffness_n_m: float
+    damping_ns_m: float
+
+    def __post_init__(self):
+        if len(self.min_m) != len(self.max_m) or not all(
+                np.isfinite(lo) and np.isfinite(hi) and lo < hi
+                for lo, hi in zip(self.min_m, self.max_m)):
+            raise ValueError(f'walls: min_m must be below max_m on every axis, got'
+                             f' {self.min_m} and {self.max_m}')
+        if not (np.isfinite(self.stiffness_n_m) and self.stiffness_n_m > 0.0):
+            raise ValueError(f'walls: stiffness_n_m must be finite and > 0,'
+                             f' got {self.stiffness_n_m}')
+        if not (np.isfinite(self.damping_ns_m) and self.damping_ns_m >= 0.0):
+            raise ValueError(f'walls: damping_ns_m must be finite and >= 0,'
+                             f' got {self.damping_ns_m}')
+
+
 class VirtualModel:
     """Mass-damper-spring virtual model switching between two situations.
 
@@ -72,10 +113,12 @@ class VirtualModel:
         Number of axes (independent models).
     modified : bool
         If true this is the modified model of Eq 19: the spring is removed in
-        every situation (``P~_V``, used by the 2 DOF feed-forward).
+        every situation (``P~_V``, used by the 2 DOF feed-forward); the walls stay.
+    walls : Walls, optional
+        Workspace walls; without them the model is unbounded.
     """
 
-    def __init__(self, contact, air, dt_s, num_axes=3, modified=False):
+    def __init__(self, contact, air, dt_s, num_axes=3, modified=False, walls=None):
         if not dt_s > 0.0:
             raise ValueError(f'dt_s must be > 0, got {dt_s}')
         self.modified = bool(modified)
@@ -90,6 +133,16 @@ class VirtualModel:
             self._coef.append((float(phi[0, 0]), float(phi[0, 1]), float(gamma[0]),
                                float(phi[1, 0]), float(phi[1, 1]), float(gamma[1])))
         self._n = int(num_axes)
+        self.walls = walls
+        if walls is not None:
+            if len(walls.min_m) != self._n:
+                raise ValueError(f'walls: expected {self._n} axes, got {len(walls.min_m)}')
+            wall = ModelParameters(air.mass_kg, air.damping_ns_m + walls.damping_ns_m,
+                                   walls.stiffness_n_m)
+            phi, gamma = wall.discretize(dt_s)
+            self._coef.append((float(phi[0, 0]), float(phi[0, 1]), float(gamma[0]),
+                               float(phi[1, 0]), float(phi[1, 1]), float(gamma[1])))
+            self._lo, self._hi = list(map(float, walls.min_m)), list(map(float, walls.max_m))
         self.x = [0.0] * self._n
         self.v = [0.0] * self._n
 
@@ -118,11 +171,18 @@ class VirtualModel:
         z = supported_position_m if isinstance(supported_position_m, list) \
             else as_floats(supported_position_m, n)
         coef = self._coef
+        walls = self.walls is not None
         x_new, v_new = [], []
         for i in range(n):
-            p00, p01, g0, p10, p11, g1 = coef[1 if contact[i] else 0]
-            e = self.x[i] - z[i]
+            x, anchor, situation = self.x[i], z[i], 1 if contact[i] else 0
+            if walls:
+                if x > self._hi[i]:
+                    anchor, situation = self._hi[i], 2
+                elif x < self._lo[i]:
+                    anchor, situation = self._lo[i], 2
+            p00, p01, g0, p10, p11, g1 = coef[situation]
+            e = x - anchor
             v = self.v[i]
-            x_new.append(p00 * e + p01 * v + g0 * f[i] + z[i])
+            x_new.append(p00 * e + p01 * v + g0 * f[i] + anchor)
             v_new.append(p10 * e + p11 * v + g1 * f[i])
         self.x, self.v = x_new, v_new

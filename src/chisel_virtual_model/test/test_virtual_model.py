@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from chisel_common.testing import held_input_response
-from chisel_virtual_model.virtual_model import ModelParameters, VirtualModel
+from chisel_virtual_model.virtual_model import ModelParameters, VirtualModel, Walls
 
 DT = 0.001
 CONTACT = ModelParameters(100.0, 1.2e4, 3.6e5)   # Table 1 (a)
@@ -108,3 +108,64 @@ def test_switching_keeps_position_and_velocity():
 def test_bad_parameters(args, message):
     with pytest.raises(ValueError, match=message):
         ModelParameters(*args)
+
+
+WALLS = Walls((-0.14,), (0.14,), 1.0e5, 900.0)
+
+
+def test_a_push_beyond_the_wall_settles_at_its_static_deflection():
+    # m x'' + (c + c_w) x' + k_w (x - 0.14) = F: at rest x = 0.14 + F / k_w.
+    model = VirtualModel(CONTACT, AIR, DT, num_axes=1, walls=WALLS)
+    model.reset(0.13)
+    run(model, [20.0] * 3000, [False])
+    np.testing.assert_allclose(model.position, [0.14 + 20.0 / 1.0e5], rtol=1e-9)
+    np.testing.assert_allclose(model.velocity, [0.0], atol=1e-9)
+    # The lower wall pushes back the same way.
+    model.reset(-0.13)
+    run(model, [-20.0] * 3000, [False])
+    np.testing.assert_allclose(model.position, [-0.14 - 20.0 / 1.0e5], rtol=1e-9)
+
+
+def test_beyond_the_wall_the_model_is_the_wall_oscillator():
+    # From the wall at v0 with no force, m = 2, c = 20 + 900, k = 1e5 (just overdamped):
+    # x - w = v0 (e^{r1 t} - e^{r2 t}) / (r1 - r2), r = -c/2m +- sqrt((c/2m)^2 - k/m) > 0.
+    m, c, k, v0 = 2.0, 920.0, 1.0e5, 0.5
+    root = np.sqrt((c / (2 * m))**2 - k / m)
+    r1, r2 = -c / (2 * m) + root, -c / (2 * m) - root
+    model = VirtualModel(CONTACT, AIR, DT, num_axes=1, walls=WALLS)
+    model.reset(0.14, v0)
+    model.advance([0.0], [False], [0.0])        # at the wall itself: still free (Eq 12)
+    np.testing.assert_allclose(model.position, [0.14 - v0 * np.expm1(-10.0 * DT) / 10.0],
+                               rtol=1e-12)
+    model.reset(0.14 + 1e-12, v0)
+    pos, vel = run(model, [0.0] * 50, [False])
+    t = np.arange(50) * DT
+    np.testing.assert_allclose(pos[:, 0] - 0.14, v0 * (np.exp(r1 * t) - np.exp(r2 * t)) / (r1 - r2),
+                               rtol=1e-6, atol=1e-11)
+    np.testing.assert_allclose(vel[:, 0], v0 * (r1 * np.exp(r1 * t) - r2 * np.exp(r2 * t))
+                               / (r1 - r2), rtol=1e-6, atol=1e-9)
+
+
+def test_inside_the_walls_nothing_changes():
+    bounded = VirtualModel(CONTACT, AIR, DT, walls=Walls((-0.14,) * 3, (0.14,) * 3, 1e5, 900.0))
+    free = VirtualModel(CONTACT, AIR, DT)
+    forces = np.random.default_rng(3).normal(0.0, 5.0, (500, 3))
+    for model in (bounded, free):
+        model.reset([0.0, -0.02, 0.1])
+    a = run(bounded, forces, [False, True, False], z=[0.0, -0.02, 0.0])
+    b = run(free, forces, [False, True, False], z=[0.0, -0.02, 0.0])
+    assert np.abs(a[0]).max() < 0.14
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
+@pytest.mark.parametrize('args, match', [
+    (((0.1,), (0.1,), 1e5, 0.0), 'min_m must be below max_m'),
+    (((-0.1,), (0.1,), 0.0, 0.0), 'stiffness_n_m'),
+    (((-0.1,), (0.1,), 1e5, -1.0), 'damping_ns_m'),
+])
+def test_bad_walls_are_named(args, match):
+    with pytest.raises(ValueError, match=match):
+        Walls(*args)
+    with pytest.raises(ValueError, match='expected 3 axes'):
+        VirtualModel(CONTACT, AIR, DT, walls=Walls((-0.1,), (0.1,), 1e5, 0.0))
