@@ -52,7 +52,8 @@ def _simulate(controller):
 # after the ring has started (docs/graph.md, "Known limits"); it is tested in realtime
 # (test_realtime_nodes_publish_and_faults) and at start-up (test_graph_names_a_node...).
 @pytest.mark.parametrize('controller, shape', [('two_dof', 'container'),
-                                               ('conventional', 'container')])
+                                               ('conventional', 'container'),
+                                               ('model_following', 'container')])
 def test_lockstep_equals_simulator(controller, shape, tmp_path):
     from chisel_bringup.graph import run_graph
     from chisel_bringup.run_data import read_run
@@ -66,7 +67,10 @@ def test_lockstep_equals_simulator(controller, shape, tmp_path):
         got = run.arrays()[name]
         err = np.max(np.abs(got.astype(float) - expected.astype(float)))
         assert err <= 1e-12, f'{name}: max error {err}'
-    assert run.split[-1]
+    # The paper's laws split the tissue on the third blow. Model following does
+    # not: its drive stays with the virtual chisel, which the 0.2 N hold has not
+    # brought back to the tissue by the second blow (docs/design.md).
+    assert run.split[-1] == (controller != 'model_following')
     rate = sim.num_samples / result.run_time_s if result.run_time_s else float('nan')
     print(f'\nlockstep {controller} ({shape}): {sim.num_samples} steps in'
           f' {result.run_time_s:.2f} s ({rate:.0f} steps/s), whole run incl. start-up'
@@ -75,7 +79,7 @@ def test_lockstep_equals_simulator(controller, shape, tmp_path):
     # Speed is a benchmark figure (`chisel bench`), not a timed assertion.
 
 
-@pytest.mark.parametrize('controller', ['two_dof', 'conventional'])
+@pytest.mark.parametrize('controller', ['two_dof', 'conventional', 'model_following'])
 def test_lockstep_with_a_hand_in_the_loop_equals_simulator(controller, tmp_path):
     # The operator reacts to the drive: sample k comes from drive state k.
     from chisel_bringup.config import load_config
@@ -214,7 +218,8 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
     res = _set(test_node, ('virtual_model', 'low_pass.cutoff_rad_s'), 12.0)
     assert res.successful, res.reason
 
-    # Controller switch at run time: the command ramps, no jump.
+    # Controller switch at run time: the command ramps, no jump; to the
+    # paper's other law, then to model following and back.
     k0 = len(rec.commands)
     res = _set(test_node, ('admittance', 'controller'), 'conventional')
     assert res.successful, res.reason
@@ -230,6 +235,14 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
     # The operator force is small and steady here; a jump would be the whole
     # feedback term at once. Per cycle the blend moves by dt/switch_ramp_s.
     assert max(steps()) < 0.01, max(steps())
+    for controller in ('model_following', 'two_dof'):
+        k0 = len(rec.commands)
+        res = _set(test_node, ('admittance', 'controller'), controller)
+        assert res.successful, res.reason
+        assert spin_until(test_node, lambda: len(steps()) > 30, 5.0), len(steps())
+        assert max(steps()) < 0.01, (controller, max(steps()))
+    res = _set(test_node, ('admittance', 'controller'), 'pid')
+    assert not res.successful and 'model_following' in res.reason, res.reason
 
     # Kill the sensor: the command reaches zero within 20 ms of the last sample.
     processes.procs['force_sensor'].kill()

@@ -91,6 +91,8 @@ def test_bode_prints_margins_and_draws(tmp_path, capsys):
     out = capsys.readouterr().out
     assert 'gain crossover   4.0722 rad/s' in out and 'phase margin   97.34 deg' in out
     assert 'gain crossover   2.9997 rad/s' in out and 'phase margin   89.16 deg' in out
+    for law in ('two_dof', 'model_following'):
+        assert f'{law}: stable in all 27 cases' in out
     assert_figure(fig, 1600, 1000)
 
 
@@ -99,9 +101,10 @@ def test_sweep_table_check_and_figure(tmp_path, capsys):
     assert main(['sweep', '--config', str(CONFIG), '--frequencies', '10', '20', '30',
                  '--settle-s', '1.0', '--check', '-o', str(fig)]) == 0
     out = capsys.readouterr().out
-    rows = [line for line in out.splitlines() if line.startswith(('conventional', 'two_dof'))]
-    assert len(rows) == 6 and all(line.endswith('yes') for line in rows)
-    assert '6 of 6 points within 0.5 dB / 5 deg' in out
+    rows = [line for line in out.splitlines()
+            if line.startswith(('conventional', 'two_dof', 'model_following'))]
+    assert len(rows) == 9 and all(line.endswith('yes') for line in rows)
+    assert '9 of 9 points within 0.5 dB / 5 deg' in out
     assert_figure(fig, 1600, 1000)
 
 
