@@ -36,17 +36,18 @@ def format_comparison(first, second, axis=None):
     axis = axis or first.chiseling_axis
     ratios = compare(first, second, axis)
     a, b = first.controller, second.controller
+    w = max(16, len(a) + 4, len(b) + 4)   # room for 'model_following x'
     lines = [f'axis {axis}: RMS |x_ref - x_d| [mm] and |v_ref - v_d| [mm/s];'
              f' ratio = {b} / {a} (< 1: {b} tracks closer)',
-             f"{'phase':<12}{a + ' x':>16}{b + ' x':>16}{'ratio':>8}"
-             f"{a + ' v':>16}{b + ' v':>16}{'ratio':>8}"]
+             f"{'phase':<12}{a + ' x':>{w}}{b + ' x':>{w}}{'ratio':>8}"
+             f"{a + ' v':>{w}}{b + ' v':>{w}}{'ratio':>8}"]
     for phase in _ROWS:
         if phase not in ratios:
             continue
         fa, fb = first.figures[phase], second.figures[phase]
         r = {k: ('     n/a' if v is None else f'{v:>8.3f}') for k, v in ratios[phase].items()}
-        lines.append(f'{phase:<12}{fa.position_rms_m[axis] * 1e3:>16.4f}'
-                     f'{fb.position_rms_m[axis] * 1e3:>16.4f}{r["position_rms_ratio"]}'
-                     f'{fa.velocity_rms_m_s[axis] * 1e3:>16.3f}'
-                     f'{fb.velocity_rms_m_s[axis] * 1e3:>16.3f}{r["velocity_rms_ratio"]}')
+        lines.append(f'{phase:<12}{fa.position_rms_m[axis] * 1e3:>{w}.4f}'
+                     f'{fb.position_rms_m[axis] * 1e3:>{w}.4f}{r["position_rms_ratio"]}'
+                     f'{fa.velocity_rms_m_s[axis] * 1e3:>{w}.3f}'
+                     f'{fb.velocity_rms_m_s[axis] * 1e3:>{w}.3f}{r["velocity_rms_ratio"]}')
     return '\n'.join(lines)
