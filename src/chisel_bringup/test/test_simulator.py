@@ -119,3 +119,53 @@ def test_command_respects_the_velocity_limit():
     run = Simulation(load_config(CONFIG)).run(wrench)
     assert np.abs(run.command_m_s).max() == pytest.approx(0.76)
     assert run.drive_position_m[:, 1].min() >= -0.145
+
+
+def _run(config_overrides, scenario):
+    from chisel_force_sensor.operator import load_operator
+    config = load_config(CONFIG, config_overrides)
+    operator = load_operator(scenario, DT)
+    return Simulation(config).run(operator if operator.closed_loop
+                                  else operator.scenario.samples(DT))
+
+
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+def test_walls_do_not_move_the_default_scenario(controller):
+    # docs/design.md, "Workspace walls": inside them the arithmetic is the old one.
+    walled = _run({'admittance': {'controller': controller}}, SCENARIO)
+    free = _run({'admittance': {'controller': controller},
+                 'virtual_model': {'workspace.walls': False}}, SCENARIO)
+    for name, expected in free.arrays().items():
+        np.testing.assert_array_equal(walled.arrays()[name], expected, err_msg=name)
+
+
+def test_walls_stop_the_reference_before_the_hard_stop():
+    push = SCENARIO.parent / 'push_through.yaml'
+    for controller in ('conventional', 'two_dof', 'model_following'):
+        free = _run({'admittance': {'controller': controller},
+                     'virtual_model': {'workspace.walls': False}}, push)
+        walled = _run({'admittance': {'controller': controller}}, push)
+        # Without walls the reference runs far past the 145 mm stop and the drive sits on it.
+        assert free.reference_position_m[:, 1].max() > 0.5
+        assert np.any(free.drive_position_m[:, 1] == 0.145)
+        # With them: reference at the 140 mm wall plus at most the push's deflection and
+        # overshoot, the drive never on the stop.
+        assert 0.140 < walled.reference_position_m[:, 1].max() < 0.142
+        assert walled.drive_position_m[:, 1].max() < 0.142
+        assert walled.split[-1]
+
+
+@pytest.mark.parametrize('scenario', ['default.yaml', 'hand_default.yaml'])
+def test_model_following_beats_conventional_in_every_phase(scenario):
+    path = SCENARIO.parent / scenario
+    conv = analyze(_run({'admittance': {'controller': 'conventional'}}, path)).figures
+    mf = analyze(_run({'admittance': {'controller': 'model_following'}}, path)).figures
+    two = analyze(_run({'admittance': {'controller': 'two_dof'}}, path)).figures
+    # docs/design.md: on the scripted default scenario model following does not split
+    # the tissue (no after-split phase); with the hand it does.
+    assert ('after_split' in mf) == (scenario == 'hand_default.yaml')
+    for phase, fig in mf.items():
+        assert fig.position_rms_m['y'] < 0.05 * conv[phase].position_rms_m['y'], phase
+        assert fig.velocity_rms_m_s['y'] < 0.1 * conv[phase].velocity_rms_m_s['y'], phase
+        assert fig.position_rms_m['y'] < 0.5 * two[phase].position_rms_m['y'], phase
+        assert fig.velocity_rms_m_s['y'] < two[phase].velocity_rms_m_s['y'], phase
