@@ -56,7 +56,7 @@ class DriveInverse:
         self.previous = None
 
     def command_values(self, wanted):
-        """The command for ``wanted`` (a list of floats) this period, without advancing."""
+        """Return the command for ``wanted`` (a list of floats) this period, without advancing."""
         prev = wanted if self.previous is None else self.previous
         return [c0 * w - c1 * p for (c0, c1), w, p in zip(self._coef, wanted, prev)]
 

@@ -15,7 +15,7 @@ CONTROLLER_CHOICES = CONTROLLERS + ('both', 'all')
 
 
 def expand_controllers(choice):
-    """The laws a ``--controller`` choice runs, conventional first (as the paper shows them)."""
+    """Return the laws a ``--controller`` choice runs, conventional first (as in the paper)."""
     if choice == 'both':
         return PAPER_CONTROLLERS[::-1]
     if choice == 'all':

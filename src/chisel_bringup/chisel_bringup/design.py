@@ -307,7 +307,7 @@ def loop_design(config, axis=None, frequencies_rad_s=None):
 
 def sampled_loop(config, controller, axis=None, time_constant_scale=1.0, gain_scale=1.0,
                  extra_delay_s=0.0):
-    """The open loop of a law's position feedback as the 1 kHz loop runs it.
+    """Return the open loop of a law's position feedback as the 1 kHz loop runs it.
 
     ``L(z) = P_Dx(z) C(z) z^-n``: ``P_Dx(z)`` the exact ZOH of Eq 8 (command held
     over a period, position measured at the next sample: one period from command
@@ -377,7 +377,7 @@ class Robustness:
         return all(c['pole_radius'] < 1.0 for c in self.cases)
 
     def worst(self, key):
-        """The case with the smallest ``'phase_margin_deg'`` or ``'gain_margin_db'``."""
+        """Return the case with the smallest ``'phase_margin_deg'`` or ``'gain_margin_db'``."""
         return min(self.cases, key=lambda c: getattr(c['margins'], key))
 
 

@@ -80,4 +80,3 @@ def _panel(ax, fig, doc, shown, kind, compare, names, phases):
     ax.set_yticks(range(len(names)), names, fontsize=7)
     ax.set_title(title, fontsize=9)
     fig.colorbar(image, ax=ax, label=label, shrink=0.8)
-

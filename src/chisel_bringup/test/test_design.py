@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from chisel_bringup.config import load_config
-from chisel_bringup.design import (check_sweep, closed_loop_velocity, loop_design, robustness,
-                                   sampled_loop)
+from chisel_bringup.design import (FEEDBACK_LAWS, check_sweep, closed_loop_velocity, loop_design,
+                                   robustness, sampled_loop)
 from chisel_bringup.sweep import FrequencyResponse, analytic_velocity_response
 
 from conftest import CONFIG
@@ -21,12 +21,11 @@ def design(config):
     return loop_design(config)
 
 
-def _params(config, axis='y'):
+def _params(config, axis='y', lead='phase_lead'):
     i = 'xyz'.index(axis)
     adm = config['admittance']
     return (config['drive_sim']['time_constant_s'][i], config['drive_sim']['gain'][i],
-            adm['phase_lead.gain_per_s'], adm['phase_lead.alpha'],
-            adm['phase_lead.time_constant_s'])
+            adm[f'{lead}.gain_per_s'], adm[f'{lead}.alpha'], adm[f'{lead}.time_constant_s'])
 
 
 def _crossover(coefficients_in_u):
@@ -37,13 +36,18 @@ def _crossover(coefficients_in_u):
     return float(np.sqrt(real[0]))
 
 
-def test_crossover_and_phase_margin_with_the_phase_lead(config, design):
-    tm, km, k, alpha, t = _params(config)
+def _lead_loop(tm, km, k, alpha, t):
+    """Crossover and phase margin of K_m C / (s (T_m s + 1)) in closed form."""
     # |K_m C(jw) / (jw (T_m jw + 1))| = 1, squared, with u = w^2:
     # T_m^2 T^2 u^3 + (T_m^2 + T^2) u^2 + (1 - (K_m k alpha T)^2) u - (K_m k)^2 = 0.
     wc = _crossover([tm**2 * t**2, tm**2 + t**2, 1.0 - (km * k * alpha * t)**2, -(km * k)**2])
     phase = -90.0 + np.degrees(-np.arctan(tm * wc) + np.arctan(alpha * t * wc)
                                - np.arctan(t * wc))
+    return wc, phase
+
+
+def test_crossover_and_phase_margin_with_the_phase_lead(config, design):
+    wc, phase = _lead_loop(*_params(config))
     assert design.margins.gain_crossover_rad_s == pytest.approx(wc, rel=1e-6)
     assert design.margins.phase_margin_deg == pytest.approx(180.0 + phase, abs=1e-5)
     # The paper's values: about 4.07 rad/s and 97.3 degrees.
@@ -125,19 +129,8 @@ def test_check_sweep_compares_each_point_on_its_own_axis(config):
     assert abs(np.degrees(np.angle(exact[2] / y_only))) > 1.0
 
 
-def _mf_params(config, axis='y'):
-    i = 'xyz'.index(axis)
-    adm = config['admittance']
-    return (config['drive_sim']['time_constant_s'][i], config['drive_sim']['gain'][i],
-            adm['model_following.gain_per_s'], adm['model_following.alpha'],
-            adm['model_following.time_constant_s'])
-
-
 def test_model_following_crossover_and_margins(config, design):
-    tm, km, k, alpha, t = _mf_params(config)
-    wc = _crossover([tm**2 * t**2, tm**2 + t**2, 1.0 - (km * k * alpha * t)**2, -(km * k)**2])
-    phase = -90.0 + np.degrees(-np.arctan(tm * wc) + np.arctan(alpha * t * wc)
-                               - np.arctan(t * wc))
+    wc, phase = _lead_loop(*_params(config, lead='model_following'))
     assert design.mf_margins.gain_crossover_rad_s == pytest.approx(wc, rel=1e-6)
     assert design.mf_margins.phase_margin_deg == pytest.approx(180.0 + phase, abs=1e-5)
     # docs/design.md, "The model-following controller": PM >= 45 deg, ten times the
@@ -161,7 +154,7 @@ def test_model_following_in_air_is_the_virtual_model(config, design):
 @pytest.mark.parametrize('controller', ['two_dof', 'model_following'])
 def test_sampled_loop_is_the_zoh_of_the_drive_times_the_discrete_lead(config, controller):
     dt = config['drive_sim']['control_period_s']
-    tm, km, k, alpha, t = (_mf_params if controller == 'model_following' else _params)(config)
+    tm, km, k, alpha, t = _params(config, lead=FEEDBACK_LAWS[controller])
     loop = sampled_loop(config, controller, time_constant_scale=1.3, gain_scale=0.8,
                         extra_delay_s=2 * dt)
     tm, km = 1.3 * tm, 0.8 * km

@@ -1,4 +1,4 @@
-"""Acceptance figures (docs/design.md): the simulated loop in air matches s G_conv, s G_2dof, s G_mf."""
+"""Acceptance figures (docs/design.md): the loop in air matches s G_conv, s G_2dof, s G_mf."""
 
 import numpy as np
 import pytest

@@ -140,8 +140,8 @@ def test_beyond_the_wall_the_model_is_the_wall_oscillator():
     model.reset(0.14 + 1e-12, v0)
     pos, vel = run(model, [0.0] * 50, [False])
     t = np.arange(50) * DT
-    np.testing.assert_allclose(pos[:, 0] - 0.14, v0 * (np.exp(r1 * t) - np.exp(r2 * t)) / (r1 - r2),
-                               rtol=1e-6, atol=1e-11)
+    expected = v0 * (np.exp(r1 * t) - np.exp(r2 * t)) / (r1 - r2)
+    np.testing.assert_allclose(pos[:, 0] - 0.14, expected, rtol=1e-6, atol=1e-11)
     np.testing.assert_allclose(vel[:, 0], v0 * (r1 * np.exp(r1 * t) - r2 * np.exp(r2 * t))
                                / (r1 - r2), rtol=1e-6, atol=1e-9)
 
