@@ -44,7 +44,7 @@ def hand_closed_loop(config, controller, stiffness_n_m, damping_ns_m, axis=None)
     ----------
     config : dict
         From :func:`chisel_bringup.config.load_config`.
-    controller : {'conventional', 'two_dof'}
+    controller : {'conventional', 'two_dof', 'model_following'}
     stiffness_n_m, damping_ns_m : float
         The hand's ``K_h`` and ``B_h`` on this axis.
     axis : str, optional
@@ -69,8 +69,14 @@ def hand_closed_loop(config, controller, stiffness_n_m, damping_ns_m, axis=None)
                  control.summing_junction(inputs=['x_ref', '-x_d'], output='e', name='e_sum'),
                  b['phase_lead'],
                  control.summing_junction(inputs=['v_ff', 'u_fb'], output='u', name='u_sum')]
+    elif controller == 'model_following':
+        parts = [b['reference'], b['inverse'],
+                 control.summing_junction(inputs=['x_ref', '-x_d'], output='e', name='e_sum'),
+                 b['mf_lead'],
+                 control.summing_junction(inputs=['u_ff', 'u_fb'], output='u', name='u_sum')]
     else:
-        raise ValueError(f"controller must be 'two_dof' or 'conventional', got {controller!r}")
+        raise ValueError("controller must be 'two_dof', 'conventional' or 'model_following',"
+                         f' got {controller!r}')
     return control.interconnect(parts + [b['drive'], hand], inputs=['F_s', 'x_int', 'v_int'],
                                 outputs=['x_d', 'v_d', 'F'], check_unused=False)
 

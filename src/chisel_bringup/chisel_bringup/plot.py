@@ -41,8 +41,10 @@ PHASE_NAMES = {'movement': 'movement (in air)', 'contact': 'contact',
                'chiseling': 'chiseling', 'after_split': 'after split'}
 TISSUE_COLOR = '#C9A27E'
 EVENT_COLOR = '#444444'
-CONTROLLER_NAMES = {'two_dof': '2 DOF', 'conventional': 'conventional'}
-CONTROLLER_COLORS = {'conventional': RUN_COLORS[0], 'two_dof': RUN_COLORS[1]}
+CONTROLLER_NAMES = {'two_dof': '2 DOF', 'conventional': 'conventional',
+                    'model_following': 'model following'}
+CONTROLLER_COLORS = {'conventional': RUN_COLORS[0], 'two_dof': RUN_COLORS[1],
+                     'model_following': MF_COLOR}
 
 
 def _runs_and_labels(runs, labels):

@@ -22,7 +22,7 @@ def config():
     return load_config(CONFIG)
 
 
-@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
 def test_block_diagram_equals_the_closed_form(config, controller):
     # x_d/F_s = G/(1 + G Z_h), F/F_s = 1/(1 + G Z_h), Z_h = K_h + B_h s, with
     # G = (s G)/s from the closed forms of the controllers (Eq 1, Eq 20 with k_v = 0).
@@ -39,7 +39,7 @@ def test_block_diagram_equals_the_closed_form(config, controller):
     np.testing.assert_allclose(h[0, 1] + s * h[0, 2], g * z / (1 + g * z), rtol=1e-9)
 
 
-@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
 @pytest.mark.parametrize('k_h, b_h', [(300.0, 10.0), (150.0, 15.0)])
 def test_simulated_frequency_response_matches_the_analytic_loop(config, controller, k_h, b_h):
     m = measure_hand_response(config, controller, k_h, b_h, FREQUENCIES)
@@ -52,7 +52,7 @@ def test_simulated_frequency_response_matches_the_analytic_loop(config, controll
             assert abs(np.degrees(np.angle(ratio))) <= PHASE_DEG, (w, m.axes[j])
 
 
-@pytest.mark.parametrize('controller', ['conventional', 'two_dof'])
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
 def test_simulated_response_to_an_intended_move_matches_the_analytic_loop(config, controller):
     # The hand means to move 5 mm (a 50 ms ramp); drive position and sensor
     # force against control.forced_response of the same closed loop. The 1 kHz
@@ -76,3 +76,18 @@ def test_simulated_response_to_an_intended_move_matches_the_analytic_loop(config
     assert np.max(np.abs(x_sim - x_ref)) <= 0.02 * step
     assert np.max(np.abs(run.wrench[:, 1] - f_ref)) <= 0.02 * np.max(np.abs(f_ref))
     assert x_sim[-1] == pytest.approx(step, rel=0.05)   # the hand got where it meant to
+
+
+@pytest.mark.parametrize('k_h, b_h', [(300.0, 10.0), (800.0, 5.0)])
+def test_model_following_with_the_hand_is_the_passive_virtual_model(config, k_h, b_h):
+    # docs/design.md: G_mf = P_V, so 1 + G Z_h = 0 is m s^2 + (c + B_h) s + K_h = 0.
+    m, c = config['virtual_model']['air.mass_kg'], config['virtual_model']['air.damping_ns_m']
+    expected = np.roots([m, c + b_h, k_h])
+    poles = hand_closed_loop(config, 'model_following', k_h, b_h, axis='y').poles()
+    for root in expected:
+        assert np.min(np.abs(poles - root)) < 1e-6 * abs(root)
+    assert np.all(poles.real < 0.0)
+    if k_h == 800.0:
+        # The paper's laws ring unstably with this hand (docs/operators.md).
+        conv = hand_closed_loop(config, 'conventional', k_h, b_h, axis='y').poles()
+        assert np.any(conv.real > 0.0)
