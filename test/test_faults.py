@@ -244,7 +244,10 @@ def _others(node):
 
 def _run_kill_restart(graph, obs, victim, nodes=None):
     """Kill ``victim`` while moving, restart it; return the figures."""
+    for name in nodes or (victim,):
+        assert obs.wait_node(name), f'/chisel/{name} never started'
     assert obs.spin(30.0, lambda: obs.moving()), 'the chisel never moved'
+    obs.spin(1.5)  # every node running a while (a recorder has flushed its first chunks)
     assert obs.spin(5.0, lambda: obs.moving(0.08)), 'the chisel never reached 80 mm/s'
     t_kill = graph.kill(victim)
     obs.spin(1.0)

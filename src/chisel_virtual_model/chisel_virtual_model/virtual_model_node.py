@@ -4,12 +4,13 @@ realtime
     Computes on each wrench sample with the latest drive state (a drive state
     older than ``stale_timeout_s`` is still used, and the cycle is counted
     stale). The models re-sync to the drive's measured state (position and
-    velocity; the tissue keeps its state) whenever the loop was broken: after a
-    gap of more than ``resync_gap_s`` in the wrench (the sensor died or was
-    restarted), and when the drive resumes after reporting itself halted on
-    ``/chisel/drive/status`` (its commands timed out, an intruder, or a
-    restarted drive waiting for its first command; the controller commands
-    zero while the drive is halted and fades in afterwards). While a node other than
+    velocity; the tissue keeps its state) whenever the loop was broken for
+    longer than ``resync_gap_s``: they hold on the drive while its state stays
+    away (the drive died) or while it reports itself halted on
+    ``/chisel/drive/status`` (its commands stopped, an intruder), and re-sync
+    once more when it is back (a restarted drive may be elsewhere) and after a
+    gap in the wrench (the sensor died or was restarted). The controller
+    commands zero meanwhile and fades in afterwards. While a node other than
     ``wrench_source`` publishes on the wrench topic, no sample is used (they
     cannot be told apart) and the controller's watchdog stops the drive
     (docs/design.md, *Faults and restarts*).
@@ -79,6 +80,7 @@ class VirtualModelNode(Node):
         self.ignored_samples = 0
         self._resync = False
         self._drive_status = (True, '')
+        self._halted_since_ns = None
         self._latest_state_data = None
         self._last_wrench_rx_ns = None
         if self.mode == 'realtime':
@@ -125,24 +127,39 @@ class VirtualModelNode(Node):
         self._last_wrench_rx_ns = now
         if self._latest_state is None:
             return  # nothing to start the models from yet
-        if now - self._latest_state_rx_ns > p['stale_timeout_s'] * 1e9:
+        state_age = now - self._latest_state_rx_ns
+        if state_age > p['stale_timeout_s'] * 1e9:
             self.stale_cycles += 1
-        if self.started and self._resync:
-            self._resync_to_drive()
+        # A break longer than resync_gap_s: the drive gone, or halted (its
+        # commands stopped, an intruder): the models hold on the drive.
+        gap_ns = p['resync_gap_s'] * 1e9
+        drive_gone = state_age > gap_ns
+        hold = drive_gone or (self._halted_since_ns is not None
+                              and now - self._halted_since_ns > gap_ns)
+        if self.started and (self._resync or hold):
+            self._resync_to_drive(at_rest=drive_gone)
         self._compute(t_ns, force, self._latest_state)
 
-    def _resync_to_drive(self):
-        _, v_d = JOINT_STATES.decode(self._latest_state_data, 'velocity', topics.AXES)
+    def _resync_to_drive(self, at_rest=False):
+        if at_rest:
+            v_d = [0.0] * len(topics.AXES)  # the drive is gone: its last velocity is void
+        else:
+            _, v_d = JOINT_STATES.decode(self._latest_state_data, 'velocity', topics.AXES)
         self.model.resync(self._latest_state, v_d)
-        self.get_logger().info('the loop was broken: models re-synced to the drive',
+        self.get_logger().info('the loop was broken: models held on the drive',
                                throttle_duration_sec=1.0)
         self._resync = False
         self.resyncs += 1
 
     def _on_drive_status(self, msg):
         following = msg.level == DiagnosticStatus.OK
-        if following and not self._drive_status[0]:
-            self._resync = True  # the drive resumes from where it stopped
+        now = self._now_ns()
+        if not following and self._halted_since_ns is None:
+            self._halted_since_ns = now
+        elif following and self._halted_since_ns is not None:
+            if now - self._halted_since_ns > self.params.values['resync_gap_s'] * 1e9:
+                self._resync = True  # the drive resumes from where it stopped
+            self._halted_since_ns = None
         self._drive_status = (following, msg.message)
 
     def _on_state(self, data):
@@ -158,10 +175,13 @@ class VirtualModelNode(Node):
             for t, (x, f) in self._join.put('state', t_ns, x_d):
                 self._compute(t, f, x)
         else:
-            # A restarted drive (it may be elsewhere) says so on its status topic.
+            now = self._now_ns()
+            if self._latest_state_rx_ns is not None and \
+                    now - self._latest_state_rx_ns > self.params.values['resync_gap_s'] * 1e9:
+                self._resync = True  # the drive was gone; restarted, it may be elsewhere
             self._latest_state = x_d
             self._latest_state_data = data
-            self._latest_state_rx_ns = self._now_ns()
+            self._latest_state_rx_ns = now
 
     def _compute(self, t_ns, force, x_d):
         model = self.model
