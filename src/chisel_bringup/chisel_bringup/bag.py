@@ -467,6 +467,7 @@ class _DeferredFile:
         self._chunks = []
         self._swap = threading.Lock()
         self._io = threading.Lock()
+        self._error = None
 
     def write(self, data):
         """Queue ``data``; return its length."""
@@ -484,13 +485,24 @@ class _DeferredFile:
         """Do nothing: the bytes reach the file in :meth:`drain`."""
 
     def drain(self):
-        """Write everything queued to the file (in the calling thread)."""
+        """Write everything queued to the file (in the calling thread).
+
+        After a failed write nothing more is written (the error is raised
+        again): bytes appended after a gap would only be damage for
+        :func:`repair_bag` to skip.
+        """
         with self._io:
             with self._swap:
                 chunks, self._chunks = self._chunks, []
-            for data in chunks:
-                self._raw.write(data)
-            self._raw.flush()
+            if self._error is not None:
+                raise self._error
+            try:
+                for data in chunks:
+                    self._raw.write(data)
+                self._raw.flush()
+            except OSError as error:
+                self._error = error
+                raise
 
     def fileno(self):
         """Return the file's descriptor."""

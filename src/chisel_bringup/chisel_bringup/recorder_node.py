@@ -14,12 +14,20 @@ chunks (a chunk closes in about 0.2 ms), into memory. Every second a small
 thread writes what was built to the file and fsyncs it (file I/O releases the
 GIL, so the control loop never waits for the disk). Built outside run_nodes
 (a test), it writes in the callback. docs/graph.md, "Where the recorder runs".
+
+A write error (disk full, file size limit, file gone) is reported once: one
+error line naming the file and the error, and the recorder's ``/diagnostics``
+status turns ERROR. From then on messages are counted, not written; the file
+holds what reached it, and ``chisel bag repair`` finalizes it (the writer
+cannot: its offsets no longer match the file). The graph never stops for it.
+docs/bags.md, "Write errors while recording".
 """
 
 import collections
 import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 
 from chisel_common import ros, topics
@@ -102,7 +110,12 @@ class RecorderNode(Node):
             raise ros.StartupError(f"recorder: parameter 'output_dir': {exc}") from None
         qos = ros.lockstep_qos() if self.mode == 'lockstep' else ros.realtime_qos(depth=1000)
         self.counts = {t: 0 for t in names}
-        self.write_errors = 0
+        #: The first write error (one line), or None; nothing is written after it.
+        self.write_error = None
+        #: Messages received after the write error (not written).
+        self.dropped = 0
+        # The sync thread and the executor's thread may both meet the error.
+        self._error_lock = threading.Lock()
         self._added = set()
         self.done = False
         self._stop_at = None
@@ -124,6 +137,7 @@ class RecorderNode(Node):
             topic_qos = ros.realtime_qos() if topic == topics.DIAGNOSTICS else qos
             ros.subscribe(self, message_class(topics.TOPIC_TYPES[topic]), topic,
                           self._callback(topic), topic_qos, raw=True)
+        ros.Diagnostics(self, self._health)
 
     def _callback(self, topic):
         queue = self._queue
@@ -132,13 +146,16 @@ class RecorderNode(Node):
         inline = self._loop is None
 
         def on_message(data):
-            if topic not in self._added:
-                # Once per topic, in the executor's thread (it asks the graph).
-                self._add_topic(topic)
-            queue.append((topic, data, now_ns()))
-            if inline:
-                self._drain()
             counts[topic] += 1
+            if self.write_error is not None:
+                self.dropped += 1
+            else:
+                if topic not in self._added:
+                    # Once per topic, in the executor's thread (it asks the graph).
+                    self._add_topic(topic)
+                queue.append((topic, data, now_ns()))
+                if inline:
+                    self._drain()
             if self._stop_after:
                 self._check_stop()
         return on_message
@@ -151,6 +168,10 @@ class RecorderNode(Node):
         sync thread) only when the deadline leaves time for it.
         """
         queue = self._queue
+        if self.write_error is not None:
+            self.dropped += len(queue)
+            queue.clear()
+            return False
         clock = time.time_ns
         while queue and clock() < until_ns - WRITE_NS:
             topic, data, t_ns = queue.popleft()
@@ -181,8 +202,11 @@ class RecorderNode(Node):
 
     def _drain(self):
         queue = self._queue
-        while queue:
+        while queue and self.write_error is None:
             self._write(*queue.popleft())
+        if queue:
+            self.dropped += len(queue)
+            queue.clear()
 
     def _write(self, topic, data, t_ns):
         try:
@@ -196,11 +220,29 @@ class RecorderNode(Node):
             self._report(exc, topic)
 
     def _report(self, exc, topic=None):
-        # The recorder is off the control path: it reports and drops, the
-        # graph keeps running.
-        self.write_errors += 1
-        what = f'cannot record {topic}' if topic else 'cannot flush the bag'
-        self.get_logger().error(f'{what}: {exc}', throttle_duration_sec=5.0)
+        # The recorder is off the control path: it reports once and stops
+        # writing; the graph keeps running. ``exc`` is a BagError naming the
+        # file (or an OSError from the file itself), so the line names both.
+        with self._error_lock:
+            if self.write_error is not None:
+                return
+            text = ' '.join(str(exc).split())
+            if str(self.writer.mcap_path) not in text:
+                text = f'{self.writer.mcap_path}: {text}'
+            self.write_error = text
+        where = f' (writing {topic})' if topic else ''
+        self.get_logger().error(
+            f'recording stopped{where}: {text}; the graph keeps running; the bag holds what'
+            f' was written before, finalize it with: chisel bag repair {self.writer.bag_dir}')
+
+    def _health(self):
+        values = {'mode': self.mode, 'received': sum(self.counts.values()),
+                  'written': self.writer.message_count,
+                  'on_disk': self.writer.flushed_message_count, 'dropped': self.dropped,
+                  'queued': len(self._queue), 'bag': str(self.writer.mcap_path)}
+        if self.write_error is not None:
+            return DiagnosticStatus.ERROR, f'write error: {self.write_error}', values
+        return DiagnosticStatus.OK, 'recording', values
 
     def _add_topic(self, topic):
         infos = self.get_publishers_info_by_topic(topic)
@@ -225,12 +267,26 @@ class RecorderNode(Node):
             self.done = True
 
     def close(self):
-        """Write what is queued and finalize the bag (idempotent)."""
+        """Write what is queued and finalize the bag (idempotent).
+
+        After a write error the bag is left for ``chisel bag repair`` (one
+        line says so); no exception leaves this method for a write error.
+        """
         self._closing = True
         if self._syncer is not None:
             self._syncer.join()
         self._drain()
-        self.writer.close()
+        try:
+            self.writer.close()
+        except OSError as exc:
+            if self.write_error is None:  # the error came with the last bytes
+                self._report(exc)
+            self.get_logger().error(
+                f'bag not finalized: {self.writer.mcap_path}'
+                f' ({self.writer.flushed_message_count} messages on disk at the last sync,'
+                f' {self.dropped} received after the write error not recorded);'
+                f' run: chisel bag repair {self.writer.bag_dir}')
+            return
         self.get_logger().info(f'bag finalized: {self.writer.bag_dir} '
                                f'({self.writer.message_count} messages)')
 
