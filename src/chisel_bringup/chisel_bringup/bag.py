@@ -40,7 +40,7 @@ from typing import NamedTuple
 
 import mcap
 import yaml
-from mcap.data_stream import ReadDataStream
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.reader import make_reader
 from mcap.records import (Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata,
                           Schema)
@@ -516,6 +516,58 @@ class _DeferredFile:
             self._raw.close()
 
 
+class _RecordBytes:
+    """Records already serialized: ``write`` appends their bytes (as a record does)."""
+
+    __slots__ = ('data',)
+
+    def __init__(self, data):
+        self.data = data
+
+    def write(self, stream):
+        stream.write(self.data)
+
+
+class _CompactChunkIndexes:
+    """The chunk index of a file being written, kept as the bytes of its records.
+
+    mcap's ``Writer`` keeps one ``ChunkIndex`` object per chunk (with a dict of
+    message index offsets per channel) until ``finish`` writes the summary:
+    about 0.9 KB a chunk, 2.2 MB a minute for the recorder's ~40 chunks a second
+    (``chisel soak`` saw the container grow by 22 MB in 9 minutes). Serialized
+    at ``append`` into one buffer they are ~0.15 KB a chunk (0.4 MB a minute),
+    and ``finish`` writes exactly these bytes. It stands in for that list.
+    """
+
+    def __init__(self):
+        self._data = bytearray()
+        self._count = 0
+        self._builder = RecordBuilder()
+
+    def append(self, index):
+        """Serialize ``index`` (a ``ChunkIndex``) and keep its bytes."""
+        index.write(self._builder)
+        self._data += self._builder.end()
+        self._count += 1
+
+    def __iter__(self):
+        return iter([_RecordBytes(bytes(self._data))] if self._count else [])
+
+    def __len__(self):
+        return self._count
+
+
+#: The private attribute of ``mcap.writer.Writer`` (mcap 1.6) holding its chunk index.
+_WRITER_CHUNK_INDEXES = '_Writer__chunk_indices'
+
+
+def _compact_chunk_index(writer):
+    """Give ``writer`` a :class:`_CompactChunkIndexes` (if this mcap has that list)."""
+    if isinstance(getattr(writer, _WRITER_CHUNK_INDEXES, None), list) \
+            and not getattr(writer, _WRITER_CHUNK_INDEXES):
+        setattr(writer, _WRITER_CHUNK_INDEXES, _CompactChunkIndexes())
+
+
 class BagWriter:
     """Write a rosbag2 (Jazzy, MCAP storage) bag directory.
 
@@ -606,6 +658,7 @@ class BagWriter:
                 index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
                 use_chunking=True, use_statistics=True, use_summary_offsets=True,
                 enable_crcs=True)
+            _compact_chunk_index(self._writer)
             self._writer.start(profile=MCAP_PROFILE, library=LIBRARY)
             if self._custom_data:
                 # Also up front, so that a repaired bag keeps the run facts.

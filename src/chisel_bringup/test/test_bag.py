@@ -240,6 +240,32 @@ def test_mcap_structure(recorded):
     assert serialized['message_count'] == N_WRENCH + N_JOINTS
 
 
+def test_chunk_index_kept_compact_points_at_every_chunk(tmp_path):
+    # The writer keeps its chunk index as record bytes (memory of long runs);
+    # the summary it writes must still index every chunk exactly.
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+    writer = bag.BagWriter(tmp_path / 'many', chunk_size=2048, flush_interval_s=None)
+    assert isinstance(getattr(writer._writer, bag._WRITER_CHUNK_INDEXES),
+                      bag._CompactChunkIndexes)
+    writer.add_topic('/wrench', WRENCH)
+    for i in range(400):
+        writer.write('/wrench', serialize_message(_wrench(i)), T0_NS + i * 1_000_000)
+    writer.close()
+    path = tmp_path / 'many' / 'many_0.mcap'
+    with open(path, 'rb') as stream:
+        indexes = make_reader(stream, validate_crcs=True).get_summary().chunk_indexes
+    with open(path, 'rb') as stream:
+        chunks = [r for r in StreamReader(stream, skip_magic=False, emit_chunks=True).records
+                  if isinstance(r, Chunk)]
+    assert len(indexes) == len(chunks) > 20
+    for index, chunk in zip(indexes, chunks):
+        assert (index.message_start_time, index.message_end_time, index.uncompressed_size,
+                index.compressed_size) == (chunk.message_start_time, chunk.message_end_time,
+                                           chunk.uncompressed_size, len(chunk.data))
+    assert len(list(bag.read_messages(tmp_path / 'many'))) == 400
+
+
 def test_read_messages_and_info(recorded):
     bag_dir, expected = recorded
     messages = list(bag.read_messages(bag_dir))
