@@ -229,6 +229,38 @@ def cmd_demo(args):
     return 0
 
 
+def cmd_soak(args):
+    """The realtime graph with the recorder for minutes: RSS, rate, latency, bag size."""
+    from .soak import SoakError, format_interval, format_soak, run_soak
+
+    if not args.minutes > 0:
+        raise UserError(f'--minutes: must be > 0, got {args.minutes:g}')
+    if not 0 < args.interval <= args.minutes * 60.0:
+        raise UserError(f'--interval: must be > 0 and at most the run, got {args.interval:g} s')
+    for path in (args.config, args.scenario):
+        if not Path(path).is_file():
+            raise UserError(f'{path}: no such file')
+    out = require_empty_dir(args.out)
+    if not args.json:
+        print(f'chisel soak: {args.minutes:g} min realtime graph with the recorder'
+              f' ({args.shape} shape); every {args.interval:g} s from /diagnostics and'
+              ' /proc:', flush=True)
+
+    def show(rec):
+        if not args.json:
+            print(format_interval(rec), flush=True)
+    try:
+        result = run_soak(args.config, args.scenario, out, duration_s=args.minutes * 60.0,
+                          interval_s=args.interval, shape=args.shape, on_interval=show)
+    except (SoakError, OSError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(format_soak(result))
+    return 0
+
+
 def build_parser():
     """Build the argument parser of ``chisel``."""
     parser = argparse.ArgumentParser(prog='chisel', description=__doc__.splitlines()[0])
@@ -274,6 +306,20 @@ def build_parser():
     r = sub.add_parser('reindex', help='the same as chisel bag repair')
     r.add_argument('bag', metavar='BAG')
     r.set_defaults(func=cmd_repair)
+
+    p = sub.add_parser('soak', help='the realtime graph with the recorder for minutes:'
+                       ' RSS per process, rate, latency and bag size over time')
+    _common(p, out=False)
+    p.set_defaults(scenario='config/scenarios/default.yaml')
+    p.add_argument('--minutes', type=float, default=10.0, metavar='M',
+                   help='graph time (default %(default)s min)')
+    p.add_argument('--interval', type=float, default=60.0, metavar='S',
+                   help='sampling interval (default %(default)s s)')
+    p.add_argument('--shape', choices=('container', 'processes'), default='container',
+                   help='deployment of the graph (default %(default)s)')
+    p.add_argument('--out', default='out/soak', help='run directory (default %(default)s)')
+    p.add_argument('--json', action='store_true', help='machine-readable output')
+    p.set_defaults(func=cmd_soak)
 
     p = sub.add_parser('demo', help='the default scenario with both controllers, compared')
     _common(p, out=False)
