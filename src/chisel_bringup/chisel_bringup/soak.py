@@ -385,7 +385,7 @@ def _f(value, digits=1, width=7):
 
 
 def format_interval(rec):
-    """One line for an interval as it is taken (the figures from ``/diagnostics``)."""
+    """Return one line for an interval as it is taken (figures from ``/diagnostics``)."""
     rss = ', '.join(f'{n} {v:.1f}' for n, v in rec['rss_mb'].items() if v is not None)
     return (f't {rec["t_s"]:7.1f} s  sensor {_f(rec.get("sensor_rate_hz"))} Hz'
             f'  drive {_f(rec.get("drive_rate_hz"))} Hz  stale {rec.get("stale_cycles")}'
@@ -395,7 +395,7 @@ def format_interval(rec):
 
 
 def format_soak(result):
-    """The interval table (with the bag's per-interval figures) and the summary, as text."""
+    """Return the interval table (with the bag's per-interval figures) and the summary."""
     s = result['summary']
     settings = result['settings']
     names = list(s['rss_growth_mb'])
