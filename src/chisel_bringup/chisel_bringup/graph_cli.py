@@ -75,7 +75,11 @@ def run_and_summarize(config, scenario, controller, mode, out, duration=None, fo
     if bad:
         ended = ', '.join(f'{n} (exit {c})' for n, c in bad.items())
         raise UserError(f'node(s) ended badly: {ended}')
-    return result, analyze(read_run(result.bag_dir)), loop_timing(result.bag_dir)
+    try:
+        return result, analyze(read_run(result.bag_dir)), loop_timing(result.bag_dir)
+    except (OSError, ValueError) as exc:
+        # An unfinalized bag (the recorder met a write error: its log says which).
+        raise UserError(f'{exc} (recorder log: {result.logs["recorder"]})') from None
 
 
 def cmd_graph(args):
