@@ -13,6 +13,10 @@ rates, stale cycles, late ticks
     drive's late timer ticks.
 bag size
     Size of the ``.mcap`` file(s) as the recorder writes them.
+CPU
+    The graph's processes (``/proc/<pid>/stat``) and the whole machine
+    (``/proc/stat``, busy cores), so that what other work did to the loop's
+    latency shows beside it.
 
 After the run the bag is read back once: per interval the recorded rates of
 the wrench and the joint states, and the latency percentiles of sensor sample
@@ -31,6 +35,7 @@ assertions beyond wide bounds (docs/results.md, "Soak").
 """
 
 from dataclasses import dataclass
+import os
 from pathlib import Path
 import threading
 import time
@@ -144,6 +149,16 @@ def _delta(now, before, node, key):
     return None if va is None or vb is None else int(vb - va)
 
 
+def _machine_busy_s():
+    """CPU time [s] all cores spent busy (not idle, not waiting for I/O), /proc/stat."""
+    try:
+        fields = [int(v) for v in Path('/proc/stat').read_text().split('\n', 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)
+    return (sum(fields[:8]) - idle) / os.sysconf('SC_CLK_TCK')
+
+
 def _bag_bytes(bag_dir):
     try:
         return sum(p.stat().st_size for p in Path(bag_dir).glob('*.mcap'))
@@ -153,13 +168,22 @@ def _bag_bytes(bag_dir):
 
 def _sample(pids, listener, bag_dir, t0_ns, previous):
     """One interval record: RSS, diagnostics rates since ``previous``, bag size."""
+    from .graph import _cpu_s
+
     now_ns = time.time_ns()
     snap = listener.snapshot()
     rec = {'t_s': (now_ns - t0_ns) * 1e-9, 'wall_ns': now_ns,
            'rss_mb': {name: (None if r is None else r / 2 ** 20)
                       for name, r in ((n, rss_bytes(p)) for n, p in pids.items())},
-           'bag_mb': _bag_bytes(bag_dir) / 2 ** 20, 'diagnostics': snap}
+           'bag_mb': _bag_bytes(bag_dir) / 2 ** 20, 'diagnostics': snap,
+           'cpu_s': {n: _cpu_s(p) for n, p in pids.items()}, 'busy_s': _machine_busy_s()}
     if previous is not None:
+        span = (now_ns - previous['wall_ns']) * 1e-9
+        cpu = [(rec['cpu_s'][n], previous['cpu_s'].get(n)) for n in pids]
+        rec['graph_cpu_cores'] = (None if any(a is None or b is None for a, b in cpu)
+                                  else sum(a - b for a, b in cpu) / span)
+        if rec['busy_s'] is not None and previous['busy_s'] is not None:
+            rec['machine_busy_cores'] = (rec['busy_s'] - previous['busy_s']) / span
         before = previous['diagnostics']
         rec['sensor_rate_hz'] = _rate(snap, before, 'force_sensor', 'samples')
         rec['drive_rate_hz'] = _rate(snap, before, 'drive_sim', 'steps')
@@ -359,6 +383,8 @@ def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='c
         'p99_ms_whole_run_bag': whole[99], 'p50_ms_whole_run_bag': whole[50],
         'p99.9_ms_whole_run_bag': whole[99.9],
         'drive_p99_ms_whole_run': drive_p99,
+        'graph_cpu_cores': _mean(r.get('graph_cpu_cores') for r in steady),
+        'machine_busy_cores': _mean(r.get('machine_busy_cores') for r in steady),
         'stale_cycles': sum(r.get('stale_cycles') or 0 for r in steady),
         'late_ticks': sum(r.get('late_ticks') or 0 for r in steady),
         'lost_samples': lost,
@@ -376,8 +402,14 @@ def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='c
     }
 
 
+def _mean(values):
+    values = [v for v in values if v is not None]
+    return sum(values) / len(values) if values else None
+
+
 def _public(rec):
-    return {k: v for k, v in rec.items() if k not in ('diagnostics', 'wall_ns')}
+    return {k: v for k, v in rec.items() if k not in ('diagnostics', 'wall_ns', 'cpu_s',
+                                                      'busy_s')}
 
 
 def _f(value, digits=1, width=7):
@@ -391,6 +423,8 @@ def format_interval(rec):
             f'  drive {_f(rec.get("drive_rate_hz"))} Hz  stale {rec.get("stale_cycles")}'
             f'  late ticks {rec.get("late_ticks")}'
             f'  p99 so far {_f(rec.get("drive_p99_ms_so_far"), 3, 6)} ms'
+            f'  CPU graph {_f(rec.get("graph_cpu_cores"), 2, 4)} machine'
+            f' {_f(rec.get("machine_busy_cores"), 2, 4)} cores'
             f'  bag {rec["bag_mb"]:7.1f} MB  RSS MB: {rss}')
 
 
@@ -402,7 +436,8 @@ def format_soak(result):
     lines = [f"chisel soak: {settings['duration_s']:g} s realtime graph with the recorder,"
              f" {settings['shape']} shape, intervals of {settings['interval_s']:g} s",
              f"{'t [s]':>7s} {'wrench Hz':>9s} {'joints Hz':>9s} {'p50 ms':>7s} {'p99 ms':>7s}"
-             f" {'p99.9':>7s} {'max ms':>7s} {'stale':>5s} {'late':>5s} {'bag MB':>7s}  "
+             f" {'p99.9':>7s} {'max ms':>7s} {'stale':>5s} {'late':>5s} {'graph':>5s}"
+             f" {'all':>5s} {'bag MB':>7s}  "
              + '  '.join(f'{n[:12]:>12s}' for n in names)]
     for rec in result['intervals'][1:]:
         lines.append(
@@ -410,6 +445,7 @@ def format_soak(result):
             f" {_f(rec.get('joint_states_rate_hz'), 1, 9)} {_f(rec.get('p50_ms'), 3)}"
             f" {_f(rec.get('p99_ms'), 3)} {_f(rec.get('p99.9_ms'), 3)} {_f(rec.get('max_ms'), 3)}"
             f" {rec.get('stale_cycles')!s:>5s} {rec.get('late_ticks')!s:>5s}"
+            f" {_f(rec.get('graph_cpu_cores'), 2, 5)} {_f(rec.get('machine_busy_cores'), 2, 5)}"
             f" {rec['bag_mb']:7.1f}  "
             + '  '.join(_f(rec['rss_mb'].get(n), 1, 12) for n in names))
     lines.append('RSS growth after the first interval [MB] (goal < 10): ' + ', '.join(
@@ -426,6 +462,8 @@ def format_soak(result):
                  f" ms, p99 {_f(s['p99_ms_whole_run_bag'], 3, 0)} ms, p99.9"
                  f" {_f(s['p99.9_ms_whole_run_bag'], 3, 0)} ms (bag, received by the recorder);"
                  f" the drive's p99 (applied) {_f(s['drive_p99_ms_whole_run'], 3, 0)} ms")
+    lines.append(f"CPU: the graph {_f(s.get('graph_cpu_cores'), 2, 0)} core, the whole machine"
+                 f" {_f(s.get('machine_busy_cores'), 2, 0)} cores busy (mean; columns graph, all)")
     lines.append(f"stale cycles {s['stale_cycles']}, late timer ticks {s['late_ticks']},"
                  f" lost samples {s['lost_samples']}; bag {s['bag_mb']:.1f} MB"
                  f" ({s['bag_mb_per_min']:.1f} MB/min) at {result['bag']['path']}")
