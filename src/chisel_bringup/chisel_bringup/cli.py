@@ -254,6 +254,7 @@ def cmd_soak(args):
                           interval_s=args.interval, shape=args.shape, on_interval=show)
     except (SoakError, OSError, ValueError) as exc:
         raise UserError(str(exc)) from None
+    (out / 'soak.json').write_text(json.dumps(result, indent=2) + '\n')
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -318,7 +319,8 @@ def build_parser():
     p.add_argument('--shape', choices=('container', 'processes'), default='container',
                    help='deployment of the graph (default %(default)s)')
     p.add_argument('--out', default='out/soak', help='run directory (default %(default)s)')
-    p.add_argument('--json', action='store_true', help='machine-readable output')
+    p.add_argument('--json', action='store_true',
+                   help='print the figures as JSON (OUT/soak.json holds them either way)')
     p.set_defaults(func=cmd_soak)
 
     p = sub.add_parser('demo', help='the default scenario with both controllers, compared')

@@ -15,8 +15,9 @@ bag size
     Size of the ``.mcap`` file(s) as the recorder writes them.
 CPU
     The graph's processes (``/proc/<pid>/stat``) and the whole machine
-    (``/proc/stat``, busy cores), so that what other work did to the loop's
-    latency shows beside it.
+    (``/proc/stat``: busy cores, and steal, the time the hypervisor gave this
+    virtual machine's CPUs to someone else), so that what other work did to
+    the loop's latency shows beside it.
 
 After the run the bag is read back once: per interval the recorded rates of
 the wrench and the joint states, and the latency percentiles of sensor sample
@@ -149,14 +150,20 @@ def _delta(now, before, node, key):
     return None if va is None or vb is None else int(vb - va)
 
 
-def _machine_busy_s():
-    """CPU time [s] all cores spent busy (not idle, not waiting for I/O), /proc/stat."""
+def _machine_cpu_s():
+    """``(busy, steal)`` CPU time [s] over all cores, from ``/proc/stat`` (None if unreadable).
+
+    Busy is neither idle nor waiting for I/O nor stolen; steal is time the
+    hypervisor ran something else while this virtual machine wanted a CPU.
+    """
     try:
         fields = [int(v) for v in Path('/proc/stat').read_text().split('\n', 1)[0].split()[1:]]
     except (OSError, ValueError):
         return None
-    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)
-    return (sum(fields[:8]) - idle) / os.sysconf('SC_CLK_TCK')
+    tick = os.sysconf('SC_CLK_TCK')
+    steal = fields[7] if len(fields) > 7 else 0
+    busy = sum(fields[:3]) + sum(fields[5:7])
+    return busy / tick, steal / tick
 
 
 def _bag_bytes(bag_dir):
@@ -176,14 +183,16 @@ def _sample(pids, listener, bag_dir, t0_ns, previous):
            'rss_mb': {name: (None if r is None else r / 2 ** 20)
                       for name, r in ((n, rss_bytes(p)) for n, p in pids.items())},
            'bag_mb': _bag_bytes(bag_dir) / 2 ** 20, 'diagnostics': snap,
-           'cpu_s': {n: _cpu_s(p) for n, p in pids.items()}, 'busy_s': _machine_busy_s()}
+           'cpu_s': {n: _cpu_s(p) for n, p in pids.items()}, 'machine_s': _machine_cpu_s()}
     if previous is not None:
         span = (now_ns - previous['wall_ns']) * 1e-9
         cpu = [(rec['cpu_s'][n], previous['cpu_s'].get(n)) for n in pids]
         rec['graph_cpu_cores'] = (None if any(a is None or b is None for a, b in cpu)
                                   else sum(a - b for a, b in cpu) / span)
-        if rec['busy_s'] is not None and previous['busy_s'] is not None:
-            rec['machine_busy_cores'] = (rec['busy_s'] - previous['busy_s']) / span
+        if rec['machine_s'] is not None and previous['machine_s'] is not None:
+            (busy, steal), (busy0, steal0) = rec['machine_s'], previous['machine_s']
+            rec['machine_busy_cores'] = (busy - busy0) / span
+            rec['steal_cores'] = (steal - steal0) / span
         before = previous['diagnostics']
         rec['sensor_rate_hz'] = _rate(snap, before, 'force_sensor', 'samples')
         rec['drive_rate_hz'] = _rate(snap, before, 'drive_sim', 'steps')
@@ -385,6 +394,7 @@ def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='c
         'drive_p99_ms_whole_run': drive_p99,
         'graph_cpu_cores': _mean(r.get('graph_cpu_cores') for r in steady),
         'machine_busy_cores': _mean(r.get('machine_busy_cores') for r in steady),
+        'steal_cores': _mean(r.get('steal_cores') for r in steady),
         'stale_cycles': sum(r.get('stale_cycles') or 0 for r in steady),
         'late_ticks': sum(r.get('late_ticks') or 0 for r in steady),
         'lost_samples': lost,
@@ -409,7 +419,7 @@ def _mean(values):
 
 def _public(rec):
     return {k: v for k, v in rec.items() if k not in ('diagnostics', 'wall_ns', 'cpu_s',
-                                                      'busy_s')}
+                                                      'machine_s')}
 
 
 def _f(value, digits=1, width=7):
@@ -424,7 +434,8 @@ def format_interval(rec):
             f'  late ticks {rec.get("late_ticks")}'
             f'  p99 so far {_f(rec.get("drive_p99_ms_so_far"), 3, 6)} ms'
             f'  CPU graph {_f(rec.get("graph_cpu_cores"), 2, 4)} machine'
-            f' {_f(rec.get("machine_busy_cores"), 2, 4)} cores'
+            f' {_f(rec.get("machine_busy_cores"), 2, 4)} steal'
+            f' {_f(rec.get("steal_cores"), 2, 4)} cores'
             f'  bag {rec["bag_mb"]:7.1f} MB  RSS MB: {rss}')
 
 
@@ -437,7 +448,7 @@ def format_soak(result):
              f" {settings['shape']} shape, intervals of {settings['interval_s']:g} s",
              f"{'t [s]':>7s} {'wrench Hz':>9s} {'joints Hz':>9s} {'p50 ms':>7s} {'p99 ms':>7s}"
              f" {'p99.9':>7s} {'max ms':>7s} {'stale':>5s} {'late':>5s} {'graph':>5s}"
-             f" {'all':>5s} {'bag MB':>7s}  "
+             f" {'all':>5s} {'steal':>5s} {'bag MB':>7s}  "
              + '  '.join(f'{n[:12]:>12s}' for n in names)]
     for rec in result['intervals'][1:]:
         lines.append(
@@ -446,7 +457,7 @@ def format_soak(result):
             f" {_f(rec.get('p99_ms'), 3)} {_f(rec.get('p99.9_ms'), 3)} {_f(rec.get('max_ms'), 3)}"
             f" {rec.get('stale_cycles')!s:>5s} {rec.get('late_ticks')!s:>5s}"
             f" {_f(rec.get('graph_cpu_cores'), 2, 5)} {_f(rec.get('machine_busy_cores'), 2, 5)}"
-            f" {rec['bag_mb']:7.1f}  "
+            f" {_f(rec.get('steal_cores'), 2, 5)} {rec['bag_mb']:7.1f}  "
             + '  '.join(_f(rec['rss_mb'].get(n), 1, 12) for n in names))
     lines.append('RSS growth after the first interval [MB] (goal < 10): ' + ', '.join(
         f'{n} {_f(v, 2, 0)}' for n, v in s['rss_growth_mb'].items())
@@ -463,7 +474,9 @@ def format_soak(result):
                  f" {_f(s['p99.9_ms_whole_run_bag'], 3, 0)} ms (bag, received by the recorder);"
                  f" the drive's p99 (applied) {_f(s['drive_p99_ms_whole_run'], 3, 0)} ms")
     lines.append(f"CPU: the graph {_f(s.get('graph_cpu_cores'), 2, 0)} core, the whole machine"
-                 f" {_f(s.get('machine_busy_cores'), 2, 0)} cores busy (mean; columns graph, all)")
+                 f" {_f(s.get('machine_busy_cores'), 2, 0)} cores busy, stolen by the"
+                 f" hypervisor {_f(s.get('steal_cores'), 2, 0)} (means; columns graph, all,"
+                 " steal)")
     lines.append(f"stale cycles {s['stale_cycles']}, late timer ticks {s['late_ticks']},"
                  f" lost samples {s['lost_samples']}; bag {s['bag_mb']:.1f} MB"
                  f" ({s['bag_mb_per_min']:.1f} MB/min) at {result['bag']['path']}")
