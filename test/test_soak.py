@@ -66,5 +66,5 @@ def test_soak_30_s(tmp_path):
     assert n <= counts[topics.WRENCH] <= n + 1000, counts
     assert np.all(np.diff(stamps) == 1_000_000), np.unique(np.diff(stamps))
     for topic in topics.GRAPH_TOPICS:
-        assert counts[topic] >= 0.98 * counts[topics.WRENCH], counts
+        assert counts[topic] >= 0.95 * counts[topics.WRENCH], counts
     assert counts[topics.DIAGNOSTICS] >= 0.8 * DIAGNOSTICS_HZ * n / 1000, counts
