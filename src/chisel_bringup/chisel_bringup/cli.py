@@ -230,7 +230,7 @@ def cmd_demo(args):
 
 
 def cmd_soak(args):
-    """The realtime graph with the recorder for minutes: RSS, rate, latency, bag size."""
+    """Run the realtime graph with the recorder for minutes: RSS, rate, latency, bag size."""
     from .soak import SoakError, format_interval, format_soak, run_soak
 
     if not args.minutes > 0:
