@@ -376,19 +376,26 @@ class GraphBarrier:
 class LatencyStats:
     """Latencies of a run [s] in a histogram: constant-time ``add`` and ``summary``.
 
-    ``bin_s`` (2 us) bins up to ``range_s``; latencies beyond are kept exactly
-    (rare), so percentiles are exact to 2 us and taking them costs the same
-    (~25 us) after ten seconds as after ten hours: the nodes report them on
-    ``/diagnostics`` at 5 Hz from the 1 kHz thread, where sorting every value
-    would stall a cycle longer and longer as a run goes on.
+    ``bin_s`` (2 us) bins up to ``range_s``; latencies beyond in ``coarse_bin_s``
+    (0.1 ms) bins up to ``coarse_range_s`` (2 s; longer ones count in the last),
+    so percentiles are exact to 2 us (0.1 ms beyond 20 ms) and taking them costs
+    the same (~25 us) after ten seconds as after ten hours, in constant memory:
+    the nodes report them on ``/diagnostics`` at 5 Hz from the 1 kHz thread,
+    where sorting every value would stall a cycle longer and longer as a run
+    goes on. (Latencies beyond the fine range were once kept exactly as "rare";
+    in an overloaded graph they are not: ``chisel soak --shape processes`` saw the
+    drive grow by 0.5 MB a minute.)
     """
 
-    def __init__(self, range_s=0.02, bin_s=2e-6):
+    def __init__(self, range_s=0.02, bin_s=2e-6, coarse_range_s=2.0, coarse_bin_s=1e-4):
         self._scale = 1.0 / bin_s
         self._bin_s = bin_s
         self._bins = np.zeros(int(round(range_s / bin_s)), dtype=np.int64)
         self._size = self._bins.size
-        self._beyond = []
+        self._coarse_scale = 1.0 / coarse_bin_s
+        self._coarse_bin_s = coarse_bin_s
+        self._coarse = np.zeros(int(round(coarse_range_s / coarse_bin_s)), dtype=np.int64)
+        self._coarse_last = self._coarse.size - 1
         self._n = 0
         self._max = 0.0
 
@@ -398,7 +405,8 @@ class LatencyStats:
         if i < self._size:
             self._bins[i if i > 0 else 0] += 1
         else:
-            self._beyond.append(value_s)
+            j = int(value_s * self._coarse_scale)
+            self._coarse[j if j < self._coarse_last else self._coarse_last] += 1
         self._n += 1
         if value_s > self._max:
             self._max = value_s
@@ -418,7 +426,7 @@ class LatencyStats:
             return {}
         cumulative = np.cumsum(self._bins)
         in_bins = int(cumulative[-1])
-        beyond = sorted(self._beyond)
+        coarse = None
         out = {}
         for key, q in (('p50', 0.5), ('p99', 0.99), ('p99.9', 0.999)):
             rank = max(1, int(np.ceil(q * self._n)))
@@ -426,7 +434,11 @@ class LatencyStats:
                 i = int(np.searchsorted(cumulative, rank))
                 out[key] = min((i + 1) * self._bin_s, self._max)
             else:
-                out[key] = beyond[rank - in_bins - 1]
+                if coarse is None:
+                    coarse = np.cumsum(self._coarse)
+                j = int(np.searchsorted(coarse, rank - in_bins))
+                out[key] = self._max if j == self._coarse_last else min(
+                    (j + 1) * self._coarse_bin_s, self._max)
         out['max'] = self._max
         return out
 
