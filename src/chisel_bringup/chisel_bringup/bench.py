@@ -14,6 +14,11 @@ lockstep
     reference the realtime run's outcome (blows, split, per-phase errors) is
     compared with.
 
+With ``netns`` (``chisel bench --netns``) all three run split over the two
+network namespaces of a :class:`~chisel_bringup.netns.NetnsPair` (the floor
+split the same way, so the ratio compares like with like), and each run
+reports the bytes that crossed the veth.
+
 Figures are medians over runs (``median_figures``). Timing figures are
 benchmark output, never test assertions (docs/results.md says why).
 Computing here; :func:`format_bench` presents.
@@ -126,12 +131,18 @@ def _outcome(realtime, lockstep):
     }
 
 
+def _link_figures(link):
+    """``{side: {rx_bytes, tx_bytes, ...}}`` of a run's veth counters (two hosts)."""
+    return {side: dict(vars(counters)) for side, counters in link.items()} or None
+
+
 def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, shape,
-                   summarize):
+                   summarize, netns=None):
     """One floor, one realtime and one lock-step run; return their figures.
 
     ``summarize`` is the CLI's ``run_and_summarize`` (runs the graph, reads
-    the bag back).
+    the bag back). ``netns``: a created
+    :class:`~chisel_bringup.netns.NetnsPair`, for two hosts.
     """
     from .graph import run_floor
 
@@ -141,24 +152,27 @@ def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, sha
                  ('force_sensor', 'virtual_model', 'admittance', 'drive_sim')}
     busy = _start_load(load)
     try:
-        floor = run_floor(duration_s, out_dir / 'floor', period_s=period_s or 0.001)
+        floor = run_floor(duration_s, out_dir / 'floor', period_s=period_s or 0.001,
+                          netns=netns)
         rt, rt_analysis, timing = summarize(config, scenario, 'two_dof', 'realtime',
                                             out_dir / 'realtime', duration_s, shape=shape,
-                                            extra_params=extra)
+                                            extra_params=extra, netns=netns)
     finally:
         _stop_load(busy)
     ls, ls_analysis, _ = summarize(config, scenario, 'two_dof', 'lockstep',
-                                   out_dir / 'lockstep', duration_s, extra_params=extra)
+                                   out_dir / 'lockstep', duration_s, extra_params=extra,
+                                   netns=netns)
     realtime = _realtime_figures(rt, timing)
     realtime['control_period_s'] = period_s or 0.001
     realtime['outcome'] = _outcome(rt_analysis, ls_analysis)
-    return {
-        'realtime': realtime,
-        'floor': _floor_figures(floor),
-        'lockstep': {'steps': ls.num_samples, 'stepping_s': ls.run_time_s,
-                     'steps_per_s': ls.num_samples / ls.run_time_s if ls.run_time_s else None,
-                     'cpu_s_per_process': dict(ls.steady_cpu_s)},
-    }
+    floor_figures = _floor_figures(floor)
+    lockstep = {'steps': ls.num_samples, 'stepping_s': ls.run_time_s,
+                'steps_per_s': ls.num_samples / ls.run_time_s if ls.run_time_s else None,
+                'cpu_s_per_process': dict(ls.steady_cpu_s)}
+    if netns is not None:
+        for figures, run in ((realtime, rt), (floor_figures, floor), (lockstep, ls)):
+            figures['link'] = _link_figures(run.link)
+    return {'realtime': realtime, 'floor': floor_figures, 'lockstep': lockstep}
 
 
 def _median(values):
@@ -186,6 +200,14 @@ def _fmt(value, digits=3):
     return '-' if value is None else f'{value:.{digits}f}'
 
 
+def _hosts(settings):
+    if not settings.get('netns'):
+        return ''
+    delay = settings.get('netem_delay_ms')
+    return (', two hosts (network namespaces, veth'
+            + (f', netem delay {delay:g} ms each way' if delay else '') + ')')
+
+
 def format_bench(figures):
     """Return the bench table as text."""
     rt, fl, lk = figures['realtime'], figures['floor'], figures['lockstep']
@@ -193,7 +215,7 @@ def format_bench(figures):
     lines = [f"chisel bench: median of {settings.get('repeat', 1)} runs of"
              f" {settings.get('duration_s', 0):g} s, {settings.get('shape', '')} shape,"
              f" control period {rt.get('control_period_s', 0.001) * 1e3:g} ms,"
-             f" {settings.get('load', 0)} busy background processes",
+             f" {settings.get('load', 0)} busy background processes" + _hosts(settings),
              f"{'figure':34s} {'target':>10s} {'realtime':>10s} {'floor':>10s} {'ratio':>7s}"]
     rows = [('sensor sample -> command applied p50 [ms]', 'latency_p50_ms'),
             ('p99 [ms]', 'latency_p99_ms'), ('p99.9 [ms]', 'latency_p99.9_ms'),
@@ -206,6 +228,12 @@ def format_bench(figures):
         ratio = a / b if a is not None and b else None
         lines.append(f'{label:34s} {target:>10s} {_fmt(a):>10s} {_fmt(b):>10s}'
                      f' {_fmt(ratio, 2):>7s}')
+    for label, figures in (('realtime', rt), ('floor', fl), ('lock-step', lk)):
+        link = figures.get('link')
+        if link:
+            a, b = sorted(link)
+            lines.append(f'  veth bytes, {label}: operator -> device {link[a]["tx_bytes"]:.0f},'
+                         f' device -> operator {link[b]["tx_bytes"]:.0f}')
     cpu = ', '.join(f'{n} {c:.2f}' for n, c in (rt.get('cpu_s_per_process') or {}).items())
     lines.append(f'  realtime CPU s per process over {_fmt(rt.get("wall_s"), 2)} s: {cpu}')
     out = rt.get('outcome') or {}

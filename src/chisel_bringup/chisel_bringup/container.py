@@ -72,8 +72,12 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     names, (floor_s, period_s), ros_args = _parse(argv)
     if floor_s is not None:
-        from .floor import floor_factories
-        factories = floor_factories(floor_s, period_s)
+        from .floor import FLOOR_NODES, floor_factories
+        if 'recorder' in names:
+            print('container: --floor has no recorder; --nodes: choose from'
+                  f' {", ".join(FLOOR_NODES)}', file=sys.stderr)
+            return 2
+        factories = floor_factories(floor_s, period_s, names)
     else:
         classes = node_classes()
         factories = [classes[n] for n in names]

@@ -25,7 +25,7 @@ from chisel_common.sync import TickSchedule
 from chisel_common.wire import (COMMAND, FEEDFORWARD, JOINT_STATES, REFERENCE, TISSUE,
                                 WrenchLayout, stamp_ns)
 
-__all__ = ['floor_factories', 'parse_floor_reports']
+__all__ = ['FLOOR_NODES', 'floor_factories', 'parse_floor_reports']
 
 _ZERO3 = [0.0] * 3
 _ZERO6 = [0.0] * 6
@@ -156,11 +156,25 @@ class FloorDrive(_FloorNode):
                 'commands': self.applied.count, 'latency_s': self.applied.summary()}
 
 
-def floor_factories(duration_s, period_s=0.001):
-    """Return the floor nodes' factories, in the container's construction order."""
-    return [FloorModel, FloorController,
-            lambda: FloorSensor(int(round(duration_s / period_s)), period_s),
-            lambda: FloorDrive(period_s)]
+#: The floor's nodes, in the container's construction order.
+FLOOR_NODES = ('virtual_model', 'admittance', 'force_sensor', 'drive_sim')
+
+
+def floor_factories(duration_s, period_s=0.001, nodes=FLOOR_NODES):
+    """Return the factories of the floor's ``nodes``, in the container's construction order.
+
+    Two hosts run the sensor on one side and the other three on the other
+    (``chisel bench --netns``), as the graph is split.
+    """
+    unknown = set(nodes) - set(FLOOR_NODES)
+    if unknown:
+        raise ValueError(f'nodes: the floor has {", ".join(FLOOR_NODES)}, not'
+                         f' {", ".join(sorted(unknown))}')
+    factories = {'virtual_model': FloorModel, 'admittance': FloorController,
+                 'force_sensor': lambda: FloorSensor(int(round(duration_s / period_s)),
+                                                     period_s),
+                 'drive_sim': lambda: FloorDrive(period_s)}
+    return [factories[n] for n in FLOOR_NODES if n in nodes]
 
 
 def parse_floor_reports(log_text):

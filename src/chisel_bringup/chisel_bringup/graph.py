@@ -25,6 +25,12 @@ realtime
     exits after the scenario's last sample (plus a short linger); then the
     nodes are stopped.
 
+Two hosts (``netns``, docs/graph.md, "Two hosts"): the graph split over the
+two network namespaces of a :class:`~chisel_bringup.netns.NetnsPair`, the
+operator's side (``a``: sensor and recorder) and the device's (``b``: model,
+controller, drive), each one container (or its nodes' processes), DDS over
+UDP on the veth between them (:func:`two_host_env`).
+
 Stopping is SIGINT, a wait, then SIGKILL. A process that dies before the end
 is an error naming it.
 """
@@ -45,8 +51,8 @@ from chisel_common.topics import GRAPH_TOPICS
 from .config import load_config
 from .run_data import bag_custom_data
 
-__all__ = ['GraphError', 'GraphResult', 'FloorResult', 'NODES', 'SHAPES', 'executable',
-           'run_graph', 'run_floor', 'summarize']
+__all__ = ['GraphError', 'GraphResult', 'FloorResult', 'NODES', 'SHAPES', 'SIDES',
+           'executable', 'two_host_env', 'run_graph', 'run_floor', 'summarize']
 
 #: (package, executable, node name) in start order; the recorder first, so it
 #: is matched by the time the data flows.
@@ -67,6 +73,31 @@ LOCKSTEP_CLOCK_EVERY = 10
 
 #: Niceness increment of the recorder process.
 RECORDER_NICE = 5
+
+#: Two hosts: the side (namespace of a NetnsPair) of each node, and the name of
+#: that side's container process. The operator holds the force sensor and the
+#: recorder (the lab PC); the device the model, controller and drive.
+SIDES = {'recorder': 'a', 'force_sensor': 'a', 'virtual_model': 'b', 'admittance': 'b',
+         'drive_sim': 'b'}
+SIDE_NAMES = {'a': 'operator', 'b': 'device'}
+
+
+def two_host_env(env, peer_address):
+    """``env`` (default: this process's) set up for DDS with one peer host over UDP.
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` with ``ROS_STATIC_PEERS`` (the
+    peer is also sent discovery by unicast, so no multicast route is needed),
+    and ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: both sides share one kernel and
+    one ``/dev/shm``, and Fast DDS would otherwise carry the data over its
+    shared-memory transport, never over the link. (``LOCALHOST`` would accept
+    the static peer but configures its own transports, shared memory
+    included, and ignores ``FASTDDS_BUILTIN_TRANSPORTS``.)
+    """
+    out = dict(os.environ if env is None else env)
+    out.pop('ROS_LOCALHOST_ONLY', None)
+    out.update(ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', ROS_STATIC_PEERS=peer_address,
+               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    return out
 
 
 class GraphError(RuntimeError):
@@ -100,6 +131,9 @@ class GraphResult:
         cost without start-up (imports, discovery).
     steady_wall_s : float
         Wall time of that same span [s].
+    link : dict
+        Two hosts: side -> :class:`~chisel_bringup.netns.LinkCounters` of its
+        veth end over the run (from before the first start to after the stop).
     """
 
     bag_dir: Path
@@ -115,6 +149,7 @@ class GraphResult:
     cpu_s: dict = field(default_factory=dict)
     steady_cpu_s: dict = field(default_factory=dict)
     steady_wall_s: float = 0.0
+    link: dict = field(default_factory=dict)
 
 
 def executable(package, name):
@@ -144,7 +179,7 @@ def _stop(procs, timeout_s=5.0):
 def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
               out_dir='graph_run', *, duration_s=None, extra_params=None, timeout_s=120.0,
               env=None, on_started=None, margin_s=2.0, force_bag=None, shape='container',
-              recorder='composed'):
+              recorder='composed', netns=None):
     """Start the graph, run the scenario to its end, stop everything, return the result.
 
     Parameters
@@ -179,6 +214,10 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         One container process for the graph, or one process per node.
     recorder : {'composed', 'process'}
         Container shape: the recorder in the container, or in its own process.
+    netns : chisel_bringup.netns.NetnsPair, optional
+        Two hosts: a created pair; each node runs on its side (:data:`SIDES`),
+        one container per side in the container shape, with
+        :func:`two_host_env` pointing at the other side. ``env`` is the base.
 
     Returns
     -------
@@ -195,6 +234,8 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         raise ValueError(f'shape must be one of {SHAPES}, got {shape!r}')
     if recorder not in ('composed', 'process'):
         raise ValueError(f"recorder must be 'composed' or 'process', got {recorder!r}")
+    if netns is not None and recorder != 'composed':
+        raise ValueError("two hosts (netns) compose the recorder on the operator's side")
     config_path = Path(config_path).resolve()
     scenario_path = Path(scenario_path).resolve()
     out_dir = Path(out_dir).resolve()
@@ -240,9 +281,10 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         # can trail their discovery by more than the default 0.5 s on a loaded
         # machine; a sample sent to a reader not yet matched is lost and the
         # ring stalls. In one container the endpoints match at once.
+        one_process = shape == 'container' and netns is None
         params['drive_sim'].update(max_steps=n, start_barrier=ends,
                                    clock_every_steps=LOCKSTEP_CLOCK_EVERY,
-                                   settle_s=0.5 if shape == 'container' else 2.0)
+                                   settle_s=0.5 if one_process else 2.0)
         params['force_sensor'].update(lookahead_samples=2 * LOCKSTEP_CLOCK_EVERY,
                                       start_barrier=ends)
     else:
@@ -254,16 +296,17 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
 
     result = GraphResult(bag_dir=bag_dir, out_dir=out_dir, mode=mode, controller=controller,
                          num_samples=n)
-    launches = _launches(shape, recorder)
+    launches = _launches(shape, recorder, two_hosts=netns is not None)
     # The process holding the recorder ends the run (the recorder is done).
     finisher = next(name for name, nodes in launches if 'recorder' in nodes)
+    link_at_start = _link_counters(netns)
     procs = {}
     logs = []
     cpu_at_start = None
     t0 = time.monotonic()
     try:
         for name, nodes in launches:
-            if name == 'container':
+            if name in ('container',) + tuple(SIDE_NAMES.values()):
                 args = [executable('chisel_bringup', 'container'), '--nodes', ','.join(nodes)]
             else:
                 package, exe, _ = next(entry for entry in NODES if entry[2] == name)
@@ -281,8 +324,13 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
             # A recorder process is off the control path and buffers (keep-all
             # in lock-step, deep keep-last in realtime): it yields the CPU.
             nice = (lambda: os.nice(RECORDER_NICE)) if name == 'recorder' else None
+            proc_env = env
+            if netns is not None:
+                side = SIDES[nodes[0]]
+                args = netns.command(side, args)
+                proc_env = two_host_env(env, netns.addresses[netns.peer(side)])
             procs[name] = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
-                                           env=env, start_new_session=True,
+                                           env=proc_env, start_new_session=True,
                                            preexec_fn=nice)
             result.pids[name] = procs[name].pid
         if on_started is not None:
@@ -318,6 +366,9 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         _stop([p for name, p in procs.items() if name == finisher])
         for log in logs:
             log.close()
+        if link_at_start:
+            result.link = {side: counters - link_at_start[side]
+                           for side, counters in _link_counters(netns).items()}
         result.exit_codes = {name: p.returncode for name, p in procs.items()}
         for name, cpu in result.cpu_s.items():
             if cpu is None:
@@ -350,10 +401,14 @@ class FloorResult:
     reports : dict
         Node name -> its ``floor`` report (chisel_bringup.floor).
     cpu_s, steady_cpu_s : float
-        CPU time of the process [s]: all of it, and from the first sample on.
+        CPU time of the process (both, on two hosts) [s]: all of it, and from
+        the first sample on.
     steady_wall_s : float
         Wall time from the first sample on [s].
     log : pathlib.Path
+        The sensor's container's log.
+    link : dict
+        Two hosts: side -> :class:`~chisel_bringup.netns.LinkCounters` over the run.
     """
 
     reports: dict
@@ -361,51 +416,95 @@ class FloorResult:
     steady_cpu_s: float
     steady_wall_s: float
     log: Path
+    link: dict = field(default_factory=dict)
 
 
-def run_floor(duration_s, out_dir, *, period_s=0.001, env=None, timeout_s=60.0):
+def run_floor(duration_s, out_dir, *, period_s=0.001, env=None, timeout_s=60.0, netns=None):
     """Run the benchmark's floor (the bare chain in one container) for ``duration_s``.
+
+    With ``netns`` (two hosts) the chain is split as the graph is
+    (:data:`SIDES`): the sensor in a container on the operator's side, the
+    other three in one on the device's, over the same link and DDS settings;
+    the reports and CPU times of both are taken together.
 
     Raises
     ------
     GraphError
-        If the container fails or times out.
+        If a container fails or times out.
     """
+    from .floor import FLOOR_NODES, parse_floor_reports
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    log_path = out_dir / 'floor.log'
-    args = [executable('chisel_bringup', 'container'), '--floor', f'{duration_s:g}',
-            '--period', f'{period_s:g}']
+    if netns is None:
+        sides = {None: ('floor', FLOOR_NODES)}
+    else:
+        sides = {side: (f'floor_{SIDE_NAMES[side]}',
+                        tuple(n for n in FLOOR_NODES if SIDES[n] == side))
+                 for side in sorted(SIDE_NAMES)}
+    procs, logs = {}, {}
+    # The sensor's process ends the run (after its samples); the rest are stopped.
+    finisher = next(side for side, (_, nodes) in sides.items() if 'force_sensor' in nodes)
+    link_at_start = _link_counters(netns)
     t0 = time.monotonic()
     cpu_at_start = steady_t0 = None
-    with open(log_path, 'w') as log:
-        proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,
-                                start_new_session=True)
-        try:
-            while proc.poll() is None:
-                if cpu_at_start is None and _log_has(log_path, 'sampling started'):
-                    cpu_at_start, steady_t0 = _cpu_s(proc.pid), time.monotonic()
-                if time.monotonic() - t0 > timeout_s + duration_s:
-                    raise GraphError(f'floor run timed out; see {log_path}')
-                time.sleep(0.05)
-        finally:
-            t_end = time.monotonic()
-            _stop([proc])
-    if proc.returncode != 0:
-        raise GraphError(f'floor container exited with code {proc.returncode}; see {log_path}:'
-                         f' {_tail(log_path)}')
-    from .floor import parse_floor_reports
-    cpu = _logged_cpu_s(log_path) or 0.0
-    return FloorResult(parse_floor_reports(log_path.read_text()), cpu,
-                       cpu - (cpu_at_start or 0.0),
-                       t_end - steady_t0 if steady_t0 is not None else 0.0, log_path)
+    try:
+        for side, (name, nodes) in sides.items():
+            logs[side] = out_dir / f'{name}.log'
+            args = [executable('chisel_bringup', 'container'), '--floor', f'{duration_s:g}',
+                    '--period', f'{period_s:g}', '--nodes', ','.join(nodes)]
+            proc_env = env
+            if netns is not None:
+                args = netns.command(side, args)
+                proc_env = two_host_env(env, netns.addresses[netns.peer(side)])
+            with open(logs[side], 'w') as log:
+                procs[side] = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
+                                               env=proc_env, start_new_session=True)
+        sensor = procs[finisher]
+        while sensor.poll() is None:
+            if cpu_at_start is None and _log_has(logs[finisher], 'sampling started'):
+                cpu_at_start = {side: _cpu_s(p.pid) for side, p in procs.items()}
+                steady_t0 = time.monotonic()
+            for side, proc in procs.items():
+                if proc.poll() is not None and side != finisher:
+                    raise GraphError(f'floor container exited early with code'
+                                     f' {proc.returncode}; see {logs[side]}:'
+                                     f' {_tail(logs[side])}')
+            if time.monotonic() - t0 > timeout_s + duration_s:
+                raise GraphError(f'floor run timed out; see {logs[finisher]}')
+            time.sleep(0.05)
+    finally:
+        t_end = time.monotonic()
+        _stop([p for side, p in procs.items() if side != finisher])
+        _stop([p for side, p in procs.items() if side == finisher])
+    for side, proc in procs.items():
+        if proc.returncode != 0:
+            raise GraphError(f'floor container exited with code {proc.returncode}; see'
+                             f' {logs[side]}: {_tail(logs[side])}')
+    reports, cpu, steady_cpu = {}, 0.0, 0.0
+    for side, log_path in logs.items():
+        reports.update(parse_floor_reports(log_path.read_text()))
+        used = _logged_cpu_s(log_path) or 0.0
+        cpu += used
+        steady_cpu += used - ((cpu_at_start or {}).get(side) or 0.0)
+    link = {side: counters - link_at_start[side]
+            for side, counters in _link_counters(netns).items()}
+    return FloorResult(reports, cpu, steady_cpu,
+                       t_end - steady_t0 if steady_t0 is not None else 0.0, logs[finisher],
+                       link)
 
 
-def _launches(shape, recorder):
+def _link_counters(netns):
+    return {} if netns is None else {side: netns.counters(side) for side in netns.SIDES}
+
+
+def _launches(shape, recorder, two_hosts=False):
     """``[(process name, node names)]`` in start order."""
     order = [node for _, _, node in NODES]
     if shape == 'processes':
         return [(node, (node,)) for node in order]
+    if two_hosts:
+        return [(SIDE_NAMES[side], tuple(n for n in order if SIDES[n] == side))
+                for side in sorted(SIDE_NAMES)]
     composed = tuple(n for n in order if n != 'recorder' or recorder == 'composed')
     launches = [('container', composed)]
     if recorder == 'process':

@@ -1,5 +1,6 @@
 """``chisel graph`` and ``chisel bench``: the node graph as processes, and its timing."""
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -28,6 +29,7 @@ def register(sub):
     p.add_argument('--shape', choices=SHAPES, default='container',
                    help='one container process for the graph, or one process per node'
                    ' (default %(default)s)')
+    _netns_arguments(p)
     p.set_defaults(func=cmd_graph)
 
     p = sub.add_parser('bench', help='timing figures: the realtime graph with the recorder'
@@ -46,7 +48,45 @@ def register(sub):
                    help='deployment of the realtime graph (default %(default)s)')
     p.add_argument('--out', default='out/bench')
     p.add_argument('--json', action='store_true')
+    _netns_arguments(p)
     p.set_defaults(func=cmd_bench)
+
+
+def _netns_arguments(p):
+    p.add_argument('--netns', action='store_true',
+                   help='two hosts: split the graph over two network namespaces joined by a'
+                   ' veth pair (sensor + recorder | model + controller + drive), DDS over UDP'
+                   ' on the veth; needs root (docs/graph.md, "Two hosts")')
+    p.add_argument('--netem-delay', type=float, default=0.0, metavar='MS',
+                   help='with --netns: a netem delay of MS ms on each end of the veth')
+
+
+@contextlib.contextmanager
+def two_hosts(args):
+    """The run's :class:`~chisel_bringup.netns.NetnsPair` (``--netns``), or ``None``.
+
+    Raises :class:`UserError` (one line, exit code 2) where namespaces cannot
+    be made: not root, no ``ip netns``.
+    """
+    if not args.netns:
+        if args.netem_delay:
+            raise UserError('--netem-delay: needs --netns')
+        yield None
+        return
+    from .netns import NetnsError, NetnsPair, check_available
+    if not 0.0 <= args.netem_delay <= 1000.0:
+        raise UserError(f'--netem-delay: must be in [0, 1000] ms, got {args.netem_delay}')
+    reason = check_available()
+    if reason is not None:
+        raise UserError(f'--netns: {reason}')
+    try:
+        pair = NetnsPair(delay_ms=args.netem_delay).__enter__()
+    except NetnsError as exc:
+        raise UserError(f'--netns: {exc}') from None
+    try:
+        yield pair
+    finally:
+        pair.__exit__(None, None, None)
 
 
 def run_and_summarize(config, scenario, controller, mode, out, duration=None, force_bag=None,
@@ -86,20 +126,24 @@ def cmd_graph(args):
     controllers = CONTROLLERS[::-1] if args.controller == 'both' else (args.controller,)
     out = require_empty_dir(args.out)
     analyses = {}
-    for controller in controllers:
-        run_dir = out / controller if len(controllers) > 1 else out
-        result, analysis, timing = run_and_summarize(args.config, args.scenario, controller,
-                                                     args.mode, run_dir, args.duration,
-                                                     args.force_bag, shape=args.shape)
-        analyses[controller] = analysis
-        print(f'== chisel graph --mode {args.mode} --controller {controller}: bag'
-              f' {result.bag_dir}')
-        print(f'wall {result.wall_time_s:.2f} s (stepping {result.run_time_s:.2f} s,'
-              f' {result.num_samples / max(result.run_time_s, 1e-9):.0f} cycles/s),'
-              f' {result.num_samples} cycles; CPU s: '
-              + ', '.join(f'{n} {c:.2f}' for n, c in result.cpu_s.items() if c is not None))
-        print(format_analysis(analysis))
-        print(format_timing(timing))
+    with two_hosts(args) as netns:
+        for controller in controllers:
+            run_dir = out / controller if len(controllers) > 1 else out
+            result, analysis, timing = run_and_summarize(
+                args.config, args.scenario, controller, args.mode, run_dir, args.duration,
+                args.force_bag, shape=args.shape, netns=netns)
+            analyses[controller] = analysis
+            print(f'== chisel graph --mode {args.mode} --controller {controller}: bag'
+                  f' {result.bag_dir}')
+            if result.link:
+                print(_format_link(result.link, netns))
+            print(f'wall {result.wall_time_s:.2f} s (stepping {result.run_time_s:.2f} s,'
+                  f' {result.num_samples / max(result.run_time_s, 1e-9):.0f} cycles/s),'
+                  f' {result.num_samples} cycles; CPU s: '
+                  + ', '.join(f'{n} {c:.2f}' for n, c in result.cpu_s.items()
+                              if c is not None))
+            print(format_analysis(analysis), flush=True)
+            print(format_timing(timing), flush=True)
     if len(controllers) == 2:
         print('== comparison (the paper: 2 DOF tracks the virtual model closer)')
         print(format_comparison(analyses['conventional'], analyses['two_dof']))
@@ -121,20 +165,30 @@ def cmd_bench(args):
             raise UserError(f'{path}: no such file')
     out = require_empty_dir(args.out)
     runs = []
-    for i in range(args.repeat):
-        if not args.json:
-            print(f'chisel bench: run {i + 1} of {args.repeat}', flush=True)
-        runs.append(run_bench_once(args.config, args.scenario, out / f'run{i + 1}',
-                                   duration_s=args.duration, load=args.load,
-                                   period_s=args.period, shape=args.shape,
-                                   summarize=run_and_summarize))
+    with two_hosts(args) as netns:
+        for i in range(args.repeat):
+            if not args.json:
+                print(f'chisel bench: run {i + 1} of {args.repeat}', flush=True)
+            runs.append(run_bench_once(args.config, args.scenario, out / f'run{i + 1}',
+                                       duration_s=args.duration, load=args.load,
+                                       period_s=args.period, shape=args.shape,
+                                       summarize=run_and_summarize, netns=netns))
     figures = median_figures(runs)
     figures['settings'] = {'duration_s': args.duration, 'repeat': args.repeat,
                            'load': args.load, 'shape': args.shape,
-                           'control_period_s': figures['realtime'].get('control_period_s')}
+                           'control_period_s': figures['realtime'].get('control_period_s'),
+                           'netns': args.netns, 'netem_delay_ms': args.netem_delay}
     figures['runs'] = runs
     if args.json:
         print(json.dumps(figures, indent=2))
     else:
         print(format_bench(figures))
     return 0
+
+
+def _format_link(link, netns):
+    a, b = netns.SIDES
+    return (f'two hosts: {link[a].tx_bytes} bytes ({link[a].tx_packets} packets) operator ->'
+            f' device, {link[b].tx_bytes} bytes ({link[b].tx_packets} packets) device ->'
+            f' operator over the veth ({netns.links[a]} {netns.addresses[a]} <->'
+            f' {netns.links[b]} {netns.addresses[b]})')
