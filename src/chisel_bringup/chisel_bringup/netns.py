@@ -198,8 +198,11 @@ class NetnsPair:
         proc = subprocess.run(['tc', '-n', self.names[side], *args], capture_output=True,
                               text=True)
         if proc.returncode != 0:
-            raise NetnsError(f"'tc {' '.join(args)}' in {self.names[side]} failed:"
-                             f' {proc.stderr.strip()}')
+            reason = proc.stderr.strip().splitlines()
+            if 'netem' in args and 'unknown' in ' '.join(reason):
+                reason = ['this kernel has no netem qdisc (sch_netem)']
+            raise NetnsError(f"netem delay: 'tc {' '.join(args)}' in {self.names[side]}"
+                             f" failed: {reason[-1] if reason else proc.returncode}")
 
     def destroy(self):
         """Delete both namespaces (and so the veth pair); safe to call twice."""
