@@ -185,7 +185,8 @@ def test_netns_without_root_is_a_one_line_error(tmp_path):
                             capture_output=True, text=True, timeout=60,
                             env=dict(os.environ, PATH='/nonexistent'))
     assert result.returncode == 2
-    assert result.stderr.strip() == "chisel bench: error: --netns: 'ip' (iproute2) is not installed"
+    assert result.stderr.strip() == \
+        "chisel bench: error: --netns: 'ip' (iproute2) is not installed"
 
 
 def test_bench_netns_measures_realtime_and_floor_over_the_veth(tmp_path):

@@ -63,7 +63,7 @@ def _netns_arguments(p):
 
 @contextlib.contextmanager
 def two_hosts(args):
-    """The run's :class:`~chisel_bringup.netns.NetnsPair` (``--netns``), or ``None``.
+    """Yield the run's :class:`~chisel_bringup.netns.NetnsPair` (``--netns``), or ``None``.
 
     Raises :class:`UserError` (one line, exit code 2) where namespaces cannot
     be made: not root, no ``ip netns``.

@@ -189,4 +189,3 @@ def test_without_the_capabilities_the_reason_is_one_line():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          env=env, timeout=60)
     assert out.stdout.strip() == "'ip' (iproute2) is not installed"
-
