@@ -88,10 +88,12 @@ def two_host_env(env, peer_address):
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` with ``ROS_STATIC_PEERS`` (the
     peer is also sent discovery by unicast, so no multicast route is needed),
     and ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: both sides share one kernel and
-    one ``/dev/shm``, and Fast DDS would otherwise carry the data over its
-    shared-memory transport, never over the link. (``LOCALHOST`` would accept
-    the static peer but configures its own transports, shared memory
-    included, and ignores ``FASTDDS_BUILTIN_TRANSPORTS``.)
+    one ``/dev/shm``, and Fast DDS may otherwise carry the data over its
+    shared-memory transport, never over the link (it does for two processes
+    in one namespace; docs/graph.md, "Two hosts", has the measurements).
+    (``LOCALHOST`` would accept the static peer but configures its own
+    transports, shared memory included, and ignores
+    ``FASTDDS_BUILTIN_TRANSPORTS``.)
     """
     out = dict(os.environ if env is None else env)
     out.pop('ROS_LOCALHOST_ONLY', None)
