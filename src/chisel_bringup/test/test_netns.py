@@ -118,16 +118,21 @@ def test_failed_creation_leaves_nothing_behind():
     assert not set(pair.names.values()) & set(list_namespaces())
 
 
+def _holder(clean_up):
+    """Start a process holding a pair (``with``: cleans up, else not); return it and the names."""
+    hold = ('with NetnsPair() as p:\n    print(*p.names.values(), flush=True)\n'
+            '    time.sleep(60)\n' if clean_up else
+            'p = NetnsPair().create()\nprint(*p.names.values(), flush=True)\ntime.sleep(60)\n')
+    proc = subprocess.Popen([sys.executable, '-c', 'from chisel_bringup.netns import NetnsPair'
+                             '\nimport time\n' + hold], stdout=subprocess.PIPE, text=True)
+    names = proc.stdout.readline().split()
+    assert len(names) == 2 and set(names) <= set(list_namespaces())
+    return proc, names
+
+
 def test_sigterm_removes_the_namespaces():
-    code = ('from chisel_bringup.netns import NetnsPair\n'
-            'import time\n'
-            'with NetnsPair() as p:\n'
-            '    print(*p.names.values(), flush=True)\n'
-            '    time.sleep(60)\n')
-    proc = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True)
+    proc, names = _holder(clean_up=True)
     try:
-        names = proc.stdout.readline().split()
-        assert len(names) == 2 and set(names) <= set(list_namespaces())
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 128 + signal.SIGTERM
     finally:
@@ -138,13 +143,7 @@ def test_sigterm_removes_the_namespaces():
 
 
 def test_namespaces_of_a_killed_process_are_removed_by_the_next():
-    code = ('from chisel_bringup.netns import NetnsPair\n'
-            'import time\n'
-            'p = NetnsPair().create()\n'
-            'print(*p.names.values(), flush=True)\n'
-            'time.sleep(60)\n')
-    proc = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True)
-    names = proc.stdout.readline().split()
+    proc, names = _holder(clean_up=False)
     proc.kill()  # SIGKILL: no clean-up ran
     proc.wait()
     assert set(names) <= set(list_namespaces())
