@@ -100,7 +100,9 @@ def test_lockstep_across_two_hosts_equals_simulator_and_crosses_the_veth(tmp_pat
     assert device_payload > 5_000_000 and operator_payload > 500_000
     assert sent_by_device >= device_payload
     assert sent_by_operator >= operator_payload
-    assert result.link['a'].rx_bytes == sent_by_device
+    # What one end sent, the other received (give or take a late IPv6/ARP packet
+    # between the two readings).
+    assert abs(result.link['a'].rx_bytes - sent_by_device) < 2000
 
 
 def test_single_host_stays_on_this_host_by_default(tmp_path):

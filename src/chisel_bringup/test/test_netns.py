@@ -72,7 +72,10 @@ def test_pair_carries_packets_over_its_veth_and_counts_them():
     # 50 datagrams of 1000 bytes payload each way (plus UDP/IP/Ethernet
     # headers, and maybe an ARP exchange or an IPv6 router solicitation).
     assert 50 * 1000 <= sent.tx_bytes <= 50 * 1100 + 2000
-    assert sent.tx_bytes == received.rx_bytes and sent.rx_bytes == received.tx_bytes
+    # Each end's counters mirror the other's (within a stray IPv6/ARP packet sent
+    # between the readings).
+    assert abs(sent.tx_bytes - received.rx_bytes) < 500
+    assert abs(sent.rx_bytes - received.tx_bytes) < 500
     assert sent.tx_packets >= 50 and sent.rx_packets >= 50
     assert not names & set(list_namespaces())
 
