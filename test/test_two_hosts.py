@@ -142,24 +142,28 @@ def test_graph_netns_in_realtime_reports_the_link_and_cleans_up(tmp_path):
 
 
 def test_graph_netns_interrupted_removes_namespaces_and_processes(tmp_path):
+    # A realtime run far longer than the test, so the Ctrl-C lands mid-run.
     out_dir = tmp_path / 'g'
-    proc = _chisel('graph', '--netns', '--out', str(out_dir))
+    proc = _chisel('graph', '--netns', '--mode', 'realtime', '--duration', '120',
+                   '--out', str(out_dir))
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 90
         while len(_mine(proc.pid)) < 2 and time.monotonic() < deadline:
             time.sleep(0.1)
         assert len(_mine(proc.pid)) == 2
-        log = out_dir / 'logs' / 'device.log'
+        log = out_dir / 'logs' / 'operator.log'
+        deadline = time.monotonic() + 90
         while time.monotonic() < deadline and not (
-                log.is_file() and 'starting the clock' in log.read_text()):
+                log.is_file() and 'sampling started' in log.read_text()):
             time.sleep(0.1)
+        assert proc.poll() is None and 'sampling started' in log.read_text()
         proc.send_signal(signal.SIGINT)  # Ctrl-C mid-run
         proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode != 0
+    assert proc.returncode == 130
     assert _mine(proc.pid) == []
     overrides = str(out_dir / 'overrides.yaml')
     left = []
