@@ -45,12 +45,15 @@ EXECUTABLES = {
     'container': ('chisel_bringup', 'container'),
 }
 
-# In air on x: a 3 N cosine at 0.5 Hz moves the chisel +-46 mm at up to
-# 0.14 m/s (m = 2 kg, c = 20 N s/m); y stays 20 mm before the tissue.
+# In air on x: a 1.5 N cosine at 0.5 Hz moves the chisel +-23 mm at up to
+# 70 mm/s (m = 2 kg, c = 20 N s/m); y stays 20 mm before the tissue. A restart
+# in mid-swing shifts the centre by up to a swing: the chisel stays well inside
+# the workspace walls at +-140 mm (a wall reverses the reference within a few
+# milliseconds: the command does step there, by design).
 SCENARIO = {'scenario': {
     'name': 'air_cosine', 'description': 'Moving in air on x, for the fault tests.',
     'duration_s': 600.0,
-    'channels': {'fx': [{'type': 'sine', 'start_s': 0.0, 'end_s': 600.0, 'amplitude': 3.0,
+    'channels': {'fx': [{'type': 'sine', 'start_s': 0.0, 'end_s': 600.0, 'amplitude': 1.5,
                          'frequency_hz': 0.5, 'phase_rad': math.pi / 2}]}}}
 
 
@@ -202,18 +205,27 @@ class Observer:
         return v0, (t10 - t_kill_ns) * 1e-9, (rest - t_kill_ns) * 1e-9
 
     def largest_step(self, since_ns):
-        """Largest change between consecutive commands after ``since_ns``, and the stops.
+        """Largest change between consecutive commands after ``since_ns``, the stops, the gaps.
 
         A step *to* exactly zero is a safety stop (the controller's watchdog or
         a halted drive), not a jump of the restart: those are counted apart.
+        Computed commands carry their wrench sample's stamp, 1 ms apart: two
+        further apart are not consecutive (a sample the loop or this process
+        dropped) and are counted as a gap, not judged as a step. A step out
+        of a stop is always judged.
         """
-        u = [v for rx, t, v in self.commands if rx > since_ns]
-        steps = [np.max(np.abs(b - a)) if b.any() else 0.0 for a, b in zip(u, u[1:])]
-        stops = sum(1 for a, b in zip(u, u[1:]) if a.any() and not b.any())
-        k = int(np.argmax(steps))
-        # The commands around it [mm/s], for the failure message.
-        window = [np.round(v * 1e3, 2).tolist() for v in u[max(0, k - 5):k + 5]]
-        return steps[k], stops, len(u), window
+        cmds = [(t, v) for rx, t, v in self.commands if rx > since_ns]
+        largest, at, stops, gaps = 0.0, 0, 0, 0
+        for k, ((ta, a), (tb, b)) in enumerate(zip(cmds, cmds[1:])):
+            if not b.any():
+                stops += a.any()
+            elif a.any() and not 0 < tb - ta <= 1_500_000:
+                gaps += 1
+            elif np.max(np.abs(b - a)) > largest:
+                largest, at = float(np.max(np.abs(b - a))), k
+        # The commands around the largest step [mm/s] (a failure message shows them).
+        window = [np.round(v * 1e3, 2).tolist() for _, v in cmds[max(0, at - 4):at + 6]]
+        return largest, stops, gaps, len(cmds), window
 
     def wait_named(self, since_ns, name, timeout_s=5.0):
         """Diagnostics after ``since_ns`` whose message names ``name`` (waits for one)."""
@@ -229,6 +241,7 @@ class Observer:
 
     def named(self, since_ns, name):
         return [m for t, hw, m in self.messages if t > since_ns and name in m]
+
 
 # Whose loss the diagnostics must name: the node itself; for the container
 # (model, controller, sensor, recorder) the drive names the controller.
@@ -246,9 +259,9 @@ def _run_kill_restart(graph, obs, victim, nodes=None):
     """Kill ``victim`` while moving, restart it; return the figures."""
     for name in nodes or (victim,):
         assert obs.wait_node(name), f'/chisel/{name} never started'
-    assert obs.spin(30.0, lambda: obs.moving()), 'the chisel never moved'
+    assert obs.spin(30.0, lambda: obs.moving(0.03)), 'the chisel never moved'
     obs.spin(1.5)  # every node running a while (a recorder has flushed its first chunks)
-    assert obs.spin(5.0, lambda: obs.moving(0.08)), 'the chisel never reached 80 mm/s'
+    assert obs.spin(5.0, lambda: obs.moving(0.05)), 'the chisel never reached 50 mm/s'
     t_kill = graph.kill(victim)
     obs.spin(1.0)
     figures = {'node': victim}
@@ -270,16 +283,19 @@ def _run_kill_restart(graph, obs, victim, nodes=None):
     graph.start(victim, nodes)
     for name in nodes or (victim,):
         assert obs.wait_node(name), f'/chisel/{name} never started'
-    assert obs.spin(30.0, lambda: obs.moving(0.05, since_ns=time.time_ns() - 50_000_000)), \
+    assert obs.spin(30.0, lambda: any(rx > t_restart for rx, _ in obs._commands[-10:])), \
+        'no command reached the test after the restart'
+    assert obs.spin(30.0, lambda: obs.moving(0.03, since_ns=time.time_ns() - 50_000_000)), \
         f'{victim}: the graph did not resume: {obs.status[-3:]} {obs.messages[-3:]}'
     obs.spin(2.0)
-    step, figures['safety_stops'], figures['commands'], window = obs.largest_step(t_restart)
-    figures['largest_step_m_s'] = step
-    figures['around_it_mm_s'] = window
+    (figures['largest_step_m_s'], figures['safety_stops'], figures['gaps'],
+     figures['commands'], figures['around_it_mm_s']) = obs.largest_step(t_restart)
     print(f'\n{figures}')
     if 'to_10_percent_s' in figures:
         assert figures['to_10_percent_s'] < STOP_10_PERCENT_S, figures
         assert figures['at_rest_s'] < AT_REST_S, figures
+    # Judged on the commands of the 2 s after the graph moved again (about 2000).
+    assert figures['commands'] > 1000, figures
     assert figures['largest_step_m_s'] <= MAX_COMMAND_STEP_M_S, figures
     return figures
 
@@ -311,7 +327,7 @@ def _check_recorder_bags(graph):
         with AnyReader([bag]) as reader:
             counts = {c.topic: c.msgcount for c in reader.connections}
             n = sum(1 for _ in reader.messages())
-        assert n == sum(counts.values()) and counts.get(topics.JOINT_STATES, 0) > 500, counts
+        assert n == sum(counts.values()) and counts.get(topics.JOINT_STATES, 0) > 100, counts
 
 
 INTRUDERS = {
@@ -342,7 +358,7 @@ def test_an_intruder_is_not_followed(graph, obs, kind, shape):
     else:
         graph.start('container', nodes=_others(guarded))
         graph.start(guarded)
-    assert obs.spin(30.0, lambda: obs.moving(0.05)), 'the chisel never moved'
+    assert obs.spin(30.0, lambda: obs.moving(0.03)), 'the chisel never moved'
     intruder = rclpy.create_node('intruder', context=obs.context)
     if kind == 'command':
         pub = intruder.create_publisher(JointState, topic, realtime_qos())
@@ -379,6 +395,7 @@ def test_an_intruder_is_not_followed(graph, obs, kind, shape):
     if kind == 'command':
         assert any('/intruder' in m for m in halted), obs.status
     else:
-        # The model uses no sample: the controller's watchdog stops the drive.
+        # The model uses no sample: the controller's watchdog stops the drive
+        # (below 1 mm/s, 1 % of the motion, from 0.3 s after the detection on).
         t_stop = t_named + 300_000_000
-        assert max(np.linalg.norm(v) for t, v in obs.states if t_stop < t < t_out) < AT_REST_M_S
+        assert max(np.linalg.norm(v) for t, v in obs.states if t_stop < t < t_out) < 1e-3

@@ -61,6 +61,7 @@ class AdmittanceNode(Node):
                       raw=True)
         ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos, raw=True)
         self._drive_halted = ''
+        self._halted_since_ns = None
         self.drive_halted_cycles = 0
         if self.mode == 'realtime':
             self.create_subscription(DiagnosticStatus, topics.DRIVE_STATUS,
@@ -190,8 +191,11 @@ class AdmittanceNode(Node):
             u = self._zero
             self.get_logger().warning('non-finite controller input: command zero',
                                       throttle_duration_sec=1.0)
-        elif self._drive_halted:
+        elif self._halted_since_ns is not None and self._now_ns() - self._halted_since_ns > \
+                self.params.values['disengage_after_s'] * 1e9:
             # The drive applies zero: so does the command, to fade in afterwards.
+            # (A shorter halt, commands late on a loaded machine, ends at the next
+            # command: the loop is intact and nothing needs to fade in.)
             self._engage.disengage()
             self._restart_lead = True
             self.drive_halted_cycles += 1
@@ -223,6 +227,10 @@ class AdmittanceNode(Node):
         elif self._drive_halted and not halted:
             self.get_logger().info('drive follows again: the command fades in',
                                    throttle_duration_sec=1.0)
+        if halted and self._halted_since_ns is None:
+            self._halted_since_ns = self._now_ns()
+        elif not halted:
+            self._halted_since_ns = None
         self._drive_halted = halted
 
     @staticmethod

@@ -45,6 +45,10 @@ ADMITTANCE_PARAMETERS = (
     ParamSpec('engage_ramp_s', 0.1,
               'Realtime mode: after start-up or a watchdog trip the command fades in over'
               ' this time [s] (0: at once).', min=0.0, max=10.0),
+    ParamSpec('disengage_after_s', 0.05,
+              'Realtime mode: while the drive reports itself halted for longer than this the'
+              ' command is zero, and fades in once the drive follows again [s].',
+              min=0.0, max=10.0),
     ParamSpec('watchdog.timeout_s', 0.003,
               'Realtime mode: if the wrench, model outputs or drive state are older than'
               ' this, the command is zero [s].', min=0.0, min_exclusive=True, max=1.0),
