@@ -11,8 +11,9 @@ realtime
     while any other node publishes on the command topic (an intruder), the
     drive applies zero and ignores every command. Whether it follows its
     commands or is halted, and why, is published on ``/chisel/drive/status``
-    when it changes (the virtual model holds itself on the drive while it is
-    halted; docs/design.md, *Faults and restarts*).
+    when it changes (the virtual model holds itself on the drive, and the
+    controller commands zero, while it stays halted; docs/design.md, *Faults
+    and restarts*).
 lockstep
     The drive owns the clock. After the start barrier (every endpoint of the
     graph discovered, then a settle delay) it publishes ``/clock`` and the
