@@ -398,16 +398,23 @@ class PublisherGuard:
     expected : str
         Fully qualified name of the one node whose publishers are trusted.
     recheck_s : float
+        While the topic is not clean, the graph is asked again this often.
+    clear_s : float
+        An unclean topic counts as clean again only once the graph has shown
+        no foreign publisher for this long: quick to stop, slow to resume (a
+        graph cache that briefly loses an endpoint must not let it through).
     """
 
-    def __init__(self, node, subscription, expected, recheck_s=0.01):
+    def __init__(self, node, subscription, expected, recheck_s=0.01, clear_s=0.1):
         self._node = node
         self._sub = subscription
         self._topic = subscription.topic_name
         self.expected = expected
         self._recheck_ns = int(recheck_s * 1e9)
+        self._clear_ns = int(clear_s * 1e9)
         self._count = 0
         self._next_ns = 0
+        self._clean_since_ns = None
         self.clean = True
         #: Foreign publishers at the last check, e.g. ``('/intruder',)``.
         self.foreign = ()
@@ -430,16 +437,24 @@ class PublisherGuard:
                         f'{b:02x}' for b in info.endpoint_gid[:12]) + ')'
                 foreign.append(name)
         foreign = tuple(sorted(foreign))
-        if foreign and foreign != self.foreign:
-            if self.clean:
-                self.detections += 1
-            self._node.get_logger().warning(
-                f"{self._topic}: publisher from {', '.join(foreign)}, expected only"
-                f' {self.expected}: its messages are not used')
-        elif not foreign and not self.clean:
-            self._node.get_logger().info(f'{self._topic}: only {self.expected} publishes again')
-        self.clean = not foreign
-        self.foreign = foreign
+        if foreign:
+            self._clean_since_ns = None
+            if foreign != self.foreign:
+                if self.clean:
+                    self.detections += 1
+                self._node.get_logger().warning(
+                    f"{self._topic}: publisher from {', '.join(foreign)}, expected only"
+                    f' {self.expected}: its messages are not used')
+            self.clean = False
+            self.foreign = foreign
+        elif not self.clean:
+            if self._clean_since_ns is None:
+                self._clean_since_ns = now_ns
+            if now_ns - self._clean_since_ns >= self._clear_ns:
+                self._node.get_logger().info(
+                    f'{self._topic}: only {self.expected} publishes again')
+                self.clean = True
+                self.foreign = ()
         return self.clean
 
 
