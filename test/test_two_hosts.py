@@ -39,12 +39,18 @@ def _payload_bytes(bag_dir, names):
 def _proc_facts(pid):
     """``(network namespace, environment)`` of a process, once it runs its own program."""
     # `ip netns exec` enters the namespace and then execs the command (same pid).
+    # While the kernel replaces the image, cmdline and environ read empty until
+    # the new program's arguments are set up (a CI run read an empty environ
+    # once), so wait for both.
     deadline = time.monotonic() + 30.0
-    while Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')[0] == b'ip':
+    while True:
+        argv = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+        environ = Path(f'/proc/{pid}/environ').read_bytes()
+        if argv[0] not in (b'', b'ip') and environ:
+            break
         assert time.monotonic() < deadline, f'{pid} still in ip netns exec'
         time.sleep(0.01)
-    env = dict(item.split('=', 1) for item in
-               Path(f'/proc/{pid}/environ').read_bytes().decode().split('\0') if '=' in item)
+    env = dict(item.split('=', 1) for item in environ.decode().split('\0') if '=' in item)
     return os.readlink(f'/proc/{pid}/ns/net'), env
 
 
