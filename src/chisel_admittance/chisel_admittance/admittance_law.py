@@ -93,6 +93,11 @@ class AdmittanceLaw:
         self.weights = self._one_hot()
 
     @property
+    def num_axes(self):
+        """Number of axes the law commands."""
+        return len(self.phase_lead.q)
+
+    @property
     def available(self):
         """The laws this instance can run (``model_following`` only with its parts)."""
         return CONTROLLERS if self.mf_lead is not None else PAPER_CONTROLLERS
@@ -130,6 +135,19 @@ class AdmittanceLaw:
         if self.mf_lead is not None:
             self.mf_lead.reset(error_m)
             self.drive_inverse.reset()
+
+    def copy_state_from(self, other):
+        """Take every law's state, the selection and the weights of ``other``.
+
+        A running law whose parameters changed is rebuilt and takes the old
+        one's states: the command does not jump (a switch still ramps).
+        """
+        self.phase_lead.lag_state = other.phase_lead.lag_state.copy()
+        if self.mf_lead is not None and other.mf_lead is not None:
+            self.mf_lead.lag_state = other.mf_lead.lag_state.copy()
+            self.drive_inverse.previous = other.drive_inverse.previous
+        self.controller = other.controller
+        self.weights = other.weights
 
     def select(self, controller):
         """Select a law; the command blends to it over ``switch_ramp_s``."""

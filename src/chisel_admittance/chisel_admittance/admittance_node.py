@@ -31,16 +31,13 @@ from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
 from chisel_common.sync import StampJoin
-from chisel_common.wire import CdrError, FEEDFORWARD, JOINT_STATES, REFERENCE
+from chisel_common.wire import CdrError, graph_layouts
 
 from .engage import EngageRamp
 from .messages import command_bytes
 from .parameters import ADMITTANCE_PARAMETERS, make_admittance_law
 
 __all__ = ['AdmittanceNode', 'main']
-
-_NUM_AXES = len(topics.AXES)
-
 
 class AdmittanceNode(Node):
     """Runs :class:`~chisel_admittance.admittance_law.AdmittanceLaw` once per cycle."""
@@ -52,6 +49,8 @@ class AdmittanceNode(Node):
         self._watchdog_timer = None
         self.params = ros.ParameterHandler(self, ADMITTANCE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
+        self._wire = graph_layouts(self.params.values['axes'])
+        self._num_axes = len(self._wire.names)
         self._now_ns = ros.clock_ns(self)
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
@@ -84,7 +83,7 @@ class AdmittanceNode(Node):
         self._engage = EngageRamp(self.params.values['engage_ramp_s'],
                                   self.params.values['control_period_s'], engaged=lockstep)
         self._restart_lead = not lockstep
-        self._zero = [0.0] * _NUM_AXES
+        self._zero = [0.0] * self._num_axes
         self.latency = ros.LatencyStats()
         if self.mode == 'realtime':
             self._watchdog_timer = ros.create_loop_timer(self, self._watchdog_period_s(),
@@ -104,11 +103,7 @@ class AdmittanceNode(Node):
         if old is not None:
             # Keep every law's state and the weights: a parameter change must
             # not jump the command; a law switch ramps (AdmittanceLaw.select).
-            law.phase_lead.lag_state = old.phase_lead.lag_state.copy()
-            law.mf_lead.lag_state = old.mf_lead.lag_state.copy()
-            law.drive_inverse.previous = old.drive_inverse.previous
-            law.controller = old.controller
-            law.weights = old.weights
+            law.copy_state_from(old)
             law.select(values['controller'])
         self.law = law
         if changed and 'engage_ramp_s' in changed:
@@ -128,19 +123,20 @@ class AdmittanceNode(Node):
             return None, None
 
     def _on_reference(self, data):
-        t_ns, x_ref = self._decode(REFERENCE, data, 'position')
+        t_ns, x_ref = self._decode(self._wire.reference, data, 'position')
         if t_ns is not None:
-            _, v_ref = self._decode(REFERENCE, data, 'velocity')
+            _, v_ref = self._decode(self._wire.reference, data, 'velocity')
             if v_ref is not None:
                 self._input_arrived('reference', t_ns, (x_ref, v_ref))
 
     def _on_feedforward(self, data):
-        t_ns, v = self._decode(FEEDFORWARD, data, 'velocity')
+        t_ns, v = self._decode(self._wire.feedforward, data, 'velocity')
         if t_ns is not None:
-            self._input_arrived('feedforward', t_ns, (v[:_NUM_AXES], v[_NUM_AXES:]))
+            n = self._num_axes
+            self._input_arrived('feedforward', t_ns, (v[:n], v[n:]))
 
     def _on_state(self, data):
-        t_ns, x_d = self._decode(JOINT_STATES, data, 'position', topics.AXES)
+        t_ns, x_d = self._decode(self._wire.joint_states, data, 'position')
         if t_ns is None:
             return
         if self.mode == 'lockstep':
@@ -203,7 +199,7 @@ class AdmittanceNode(Node):
         elif not self._engage.engaged:
             weight = self._engage.step()
             u = [weight * v for v in u]
-        self.pub_command.publish(command_bytes(t_ns, u))
+        self.pub_command.publish(command_bytes(t_ns, u, self._wire.command))
         self.cycles += 1
 
     # ---------------------------------------------------------------- watchdog
@@ -217,7 +213,7 @@ class AdmittanceNode(Node):
         self._engage.disengage()
         self._restart_lead = True
         self.watchdog_cycles += 1
-        self.pub_command.publish(command_bytes(t_ns, self._zero))
+        self.pub_command.publish(command_bytes(t_ns, self._zero, self._wire.command))
 
     def _on_drive_status(self, msg):
         halted = '' if msg.level == DiagnosticStatus.OK else msg.message

@@ -7,11 +7,14 @@ from chisel_common.wire import COMMAND
 __all__ = ['command_msg', 'command_bytes']
 
 
-def command_msg(t_ns, velocity_m_s):
+def command_msg(t_ns, velocity_m_s, names=AXES):
     """Velocity command per axis; position and effort mean nothing here and stay empty."""
-    return joint_state_msg(t_ns, AXES, velocity=velocity_m_s)
+    return joint_state_msg(t_ns, names, velocity=velocity_m_s)
 
 
-def command_bytes(t_ns, velocity_m_s):
-    """Return the CDR bytes of :func:`command_msg` (the hot path publishes bytes)."""
-    return COMMAND.encode(t_ns, velocity_m_s)
+def command_bytes(t_ns, velocity_m_s, layout=COMMAND):
+    """Return the CDR bytes of :func:`command_msg` (the hot path publishes bytes).
+
+    ``layout`` is the graph's command layout (``GraphLayouts.command``).
+    """
+    return layout.encode(t_ns, velocity_m_s)

@@ -5,6 +5,7 @@ from chisel_common.params import ParamSpec, ParameterError, graph_parameters
 from .admittance_law import CONTROLLERS, AdmittanceLaw
 from .drive_inverse import DriveInverse
 from .phase_lead import PhaseLead
+from .stacked_law import StackedLaw
 
 __all__ = ['ADMITTANCE_PARAMETERS', 'make_admittance_law']
 
@@ -40,6 +41,27 @@ ADMITTANCE_PARAMETERS = (
               min=0.0, min_exclusive=True, max=100.0),
     ParamSpec('velocity_limit_m_s', 0.76, 'Command limit [m/s] (device maximum 0.76).',
               min=0.0, min_exclusive=True, max=0.76),
+    # The rotations phi_y, phi_z (axes: 5; docs/design.md, "Five axes"): the
+    # same laws, designed for the rotational drive.
+    ParamSpec('rotation.phase_lead.gain_per_s', 3.0,
+              'Rotations: phase lead gain k [1/s] (angle error [rad] to rate [rad/s]).',
+              min=0.0, min_exclusive=True, max=1000.0),
+    ParamSpec('rotation.phase_lead.alpha', 1.46, 'Rotations: phase lead alpha (> 1).',
+              min=1.0, min_exclusive=True, max=100.0),
+    ParamSpec('rotation.phase_lead.time_constant_s', 0.42, 'Rotations: phase lead T [s].',
+              min=0.0, min_exclusive=True, max=100.0),
+    ParamSpec('rotation.model_following.gain_per_s', 30.0,
+              'Rotations, model following: phase lead gain k [1/s].',
+              min=0.0, min_exclusive=True, max=1000.0),
+    ParamSpec('rotation.model_following.drive_time_constant_s', (0.005, 0.005),
+              'Rotations, model following: the rotational drive time constant T_m per axis'
+              ' phi_y, phi_z its inverse assumes [s].', min=0.0, min_exclusive=True, max=1.0),
+    ParamSpec('rotation.model_following.drive_gain', (1.0, 1.0),
+              'Rotations, model following: the rotational drive gain K_m per axis.',
+              min=0.0, min_exclusive=True, max=100.0),
+    ParamSpec('rotation.velocity_limit_rad_s', 20.61,
+              'Rotations: command limit [rad/s] (device maximum 1181 deg/s).',
+              min=0.0, min_exclusive=True, max=20.62),
     ParamSpec('switch_ramp_s', 0.05, 'Blend time when the controller is switched live [s].',
               min=0.0, max=10.0),
     ParamSpec('engage_ramp_s', 0.1,
@@ -56,17 +78,32 @@ ADMITTANCE_PARAMETERS = (
 
 
 def make_admittance_law(params):
-    """Build an :class:`AdmittanceLaw` from resolved parameters."""
+    """Build the law from resolved parameters.
+
+    Returns an :class:`AdmittanceLaw` of x, y, z; with ``axes: 5`` a
+    :class:`StackedLaw` of that and the rotations' law.
+    """
     try:
-        lead = PhaseLead(params['phase_lead.gain_per_s'], params['phase_lead.alpha'],
-                         params['phase_lead.time_constant_s'], params['control_period_s'])
-        dt = params['control_period_s']
-        mf_lead = PhaseLead(params['model_following.gain_per_s'],
-                            params['model_following.alpha'],
-                            params['model_following.time_constant_s'], dt)
-        inverse = DriveInverse(params['model_following.drive_time_constant_s'],
-                               params['model_following.drive_gain'], dt)
-        return AdmittanceLaw(lead, params['controller'], params['velocity_limit_m_s'],
-                             params['switch_ramp_s'], model_following=(mf_lead, inverse))
+        law = _law(params, '', 'velocity_limit_m_s', 3)
+        if params['axes'] == 3:
+            return law
+        rotation = _law(params, 'rotation.', 'rotation.velocity_limit_rad_s', 2)
+        return StackedLaw((law, rotation))
     except ValueError as exc:
         raise ParameterError(f'admittance: {exc}') from None
+
+
+def _law(params, prefix, limit, num_axes):
+    # The model-following lead of every group has the form of Eq 18 with the
+    # translations' alpha and T; its gain is per group.
+    dt = params['control_period_s']
+    lead = PhaseLead(params[f'{prefix}phase_lead.gain_per_s'],
+                     params[f'{prefix}phase_lead.alpha'],
+                     params[f'{prefix}phase_lead.time_constant_s'], dt, num_axes)
+    mf_lead = PhaseLead(params[f'{prefix}model_following.gain_per_s'],
+                        params['model_following.alpha'],
+                        params['model_following.time_constant_s'], dt, num_axes)
+    inverse = DriveInverse(params[f'{prefix}model_following.drive_time_constant_s'],
+                           params[f'{prefix}model_following.drive_gain'], dt, num_axes)
+    return AdmittanceLaw(lead, params['controller'], params[limit], params['switch_ramp_s'],
+                         model_following=(mf_lead, inverse))

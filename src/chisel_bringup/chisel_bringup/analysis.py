@@ -136,7 +136,7 @@ def error_figures(run, mask=None):
     dt = float(np.median(np.diff(run.t_ns))) * 1e-9 if run.num_samples > 1 else 0.0
 
     def per_axis(values, reduce):
-        return {a: float(reduce(values[:, i])) for i, a in enumerate(AXES)}
+        return {a: float(reduce(values[:, i])) for i, a in enumerate(run.axis_names)}
 
     def rms(v):
         return np.sqrt(np.mean(v * v))

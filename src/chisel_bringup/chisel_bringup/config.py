@@ -63,7 +63,8 @@ def load_config(path=DEFAULT_CONFIG, overrides=None):
             raise ParameterError(f'{path}: {exc}') from None
         values.update((overrides or {}).get(node, {}))
         config[node] = resolve_parameters(specs, values, source=f'{path}: /chisel/{node}')
-    periods = {node: p['control_period_s'] for node, p in config.items()}
-    if len(set(periods.values())) != 1:
-        raise ParameterError(f'{path}: control_period_s differs between nodes: {periods}')
+    for name in ('control_period_s', 'axes'):
+        values = {node: p[name] for node, p in config.items()}
+        if len(set(values.values())) != 1:
+            raise ParameterError(f'{path}: {name} differs between nodes: {values}')
     return config

@@ -18,7 +18,9 @@ __all__ = ['RunData', 'read_run', 'bag_custom_data', 'meta_from_custom_data']
 class RunData:
     """Signals of a run, one row per control cycle ``k`` (time ``t_ns[k]``).
 
-    Per-axis arrays have shape ``(N, 3)`` (x, y, z); scalar signals ``(N,)``.
+    Per-axis arrays have shape ``(N, A)``: x, y, z [m, m/s, N], and with five
+    axes then phi_y, phi_z [rad, rad/s, N m] (``filtered_force_n`` holds the
+    filtered torque there); scalar signals ``(N,)``.
     """
 
     t_ns: np.ndarray
@@ -45,6 +47,16 @@ class RunData:
         return int(self.t_ns.shape[0])
 
     @property
+    def num_axes(self):
+        """Number of axes (3 or 5)."""
+        return int(self.drive_position_m.shape[1])
+
+    @property
+    def axis_names(self):
+        """The joint names of the per-axis columns."""
+        return topics.joint_names(self.num_axes)
+
+    @property
     def time_s(self):
         """Sample times relative to the first sample [s]."""
         return (self.t_ns - self.t_ns[0]) * 1e-9
@@ -54,8 +66,8 @@ class RunData:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != 'meta'}
 
     @classmethod
-    def empty(cls, n, meta=None):
-        """Zero-filled arrays for ``n`` cycles."""
+    def empty(cls, n, meta=None, num_axes=3):
+        """Zero-filled arrays for ``n`` cycles of ``num_axes`` axes."""
         kw = {}
         for f in fields(cls):
             if f.name == 'meta':
@@ -69,7 +81,7 @@ class RunData:
             elif f.name == 'wrench':
                 kw[f.name] = np.zeros((n, 6))
             else:
-                kw[f.name] = np.zeros((n, 3))
+                kw[f.name] = np.zeros((n, num_axes))
         return cls(meta=dict(meta or {}), **kw)
 
 
@@ -83,6 +95,7 @@ def bag_custom_data(config, controller, source):
         'chisel.tissue_width_m': repr(model['tissue.width_m']),
         'chisel.dead_band_n': repr(model['blow.dead_band_n']),
         'chisel.control_period_s': repr(config['drive_sim']['control_period_s']),
+        'chisel.axes': str(config['drive_sim']['axes']),
     }
 
 
@@ -155,10 +168,13 @@ def read_run(bag_path):
         'command and drive state: latest at or before t_k'
     if not stamps:
         raise ValueError(f'{bag_path}: no cycle is present on every signal topic')
-    run = RunData.empty(len(stamps), meta=meta)
+    # The axes are the joints the drive reports (x y z, or with phi_y phi_z).
+    first = by_topic[topics.JOINT_STATES][stamps[0]]
+    num_axes = 5 if topics.ROTATION_AXES[0] in first.name else 3
+    axes = topics.joint_names(num_axes)
+    proper = topics.feedforward_joints(axes)[num_axes:]
+    run = RunData.empty(len(stamps), meta=meta, num_axes=num_axes)
     run.t_ns[:] = stamps
-    axes = topics.AXES
-    proper = topics.FEEDFORWARD_JOINTS[3:]
     for i, t in enumerate(stamps):
         run.wrench[i] = wrench_values(by_topic[topics.WRENCH][t])
         ref = by_topic[topics.REFERENCE][t]

@@ -43,6 +43,9 @@ class Simulation:
         self.model = make_chiseling_model(config['virtual_model'])
         self.law = make_admittance_law(config['admittance'])
         self.frame_id = config['force_sensor']['frame_id']
+        self.names = topics.joint_names(config['drive_sim']['axes'])
+        # The wrench columns driving the model's axes (fx fy fz, then ty tz).
+        self.columns = [topics.WRENCH_COLUMNS[a] for a in self.names]
 
     def reset(self):
         """Every block back to its initial state; models start at the drive."""
@@ -65,8 +68,8 @@ class Simulation:
         on_cycle : callable, optional
             ``on_cycle(t_ns, messages)`` with the cycle's ``[(topic, msg), ...]``,
             in the order the graph publishes them (for bag writing).
-        disturbance : array_like, shape (N, 3), optional
-            Drive input disturbance ``d`` per cycle [m/s].
+        disturbance : array_like, shape (N, A), optional
+            Drive input disturbance ``d`` per cycle and axis [m/s] (A = 3 or 5).
         """
         operator = wrench if isinstance(wrench, Operator) else None
         dt_s = self.config['drive_sim']['control_period_s']
@@ -82,8 +85,10 @@ class Simulation:
             operator.reset()
             n = operator.num_samples()
         self.reset()
-        run = RunData.empty(n, meta={'controller': self.law.controller})
+        run = RunData.empty(n, meta={'controller': self.law.controller},
+                            num_axes=len(self.names))
         drive, model, law = self.drive, self.model, self.law
+        columns, names = self.columns, self.names
         for k in range(n):
             t_ns = start_ns + k * self.dt_ns
             x_d = drive.position.copy()
@@ -91,8 +96,8 @@ class Simulation:
             if operator is None:
                 sample = wrench[k]
             else:
-                sample = operator.sample(k, k * dt_s, x_d, v_d)
-            out = model.step(sample[:3], x_d)
+                sample = operator.sample(k, k * dt_s, x_d[:3], v_d[:3])
+            out = model.step([sample[c] for c in columns], x_d)
             cmd = law.step(out.reference_position_m, x_d, out.feedforward_velocity_m_s,
                            out.proper_feedforward_velocity_m_s, out.reference_velocity_m_s)
             drive.step(cmd.velocity_m_s, 0.0 if disturbance is None else disturbance[k])
@@ -114,12 +119,12 @@ class Simulation:
             run.drive_velocity_m_s[k] = v_d
             if on_cycle is not None:
                 on_cycle(t_ns, [
-                    (topics.JOINT_STATES, joint_states_msg(t_ns, x_d, v_d)),
+                    (topics.JOINT_STATES, joint_states_msg(t_ns, x_d, v_d, names)),
                     (topics.WRENCH, wrench_msg(t_ns, sample, self.frame_id)),
-                    (topics.REFERENCE, reference_msg(t_ns, out)),
-                    (topics.FEEDFORWARD, feedforward_msg(t_ns, out)),
+                    (topics.REFERENCE, reference_msg(t_ns, out, names)),
+                    (topics.FEEDFORWARD, feedforward_msg(t_ns, out, names)),
                     (topics.TISSUE, tissue_msg(t_ns, out)),
-                    (topics.COMMAND, command_msg(t_ns, cmd.velocity_m_s)),
+                    (topics.COMMAND, command_msg(t_ns, cmd.velocity_m_s, names)),
                 ])
         run.meta['rejected_samples'] = model.rejected_samples
         return run

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import yaml
 
+from .topics import NUM_AXES_CHOICES
 from .yaml_io import load_yaml
 
 __all__ = [
@@ -92,7 +93,7 @@ class ParamSpec:
     def range_text(self):
         """Human form of the allowed range, e.g. ``'> 0'`` or ``'[0, 1]'``."""
         if self.choices:
-            return 'one of ' + ', '.join(self.choices)
+            return 'one of ' + ', '.join(map(str, self.choices))
         lo = '' if self.min is None else ('> ' if self.min_exclusive else '>= ') + f'{self.min:g}'
         hi = '' if self.max is None else f'<= {self.max:g}'
         return ' and '.join(p for p in (lo, hi) if p) or 'any'
@@ -125,7 +126,10 @@ class ParamSpec:
                 raise ParameterError(f'{where}: expected {len(self.default)} values'
                                      f' (one per axis), got {len(value)}')
             return tuple(self._number(v, where, float) for v in value)
-        return self._number(value, where, int if kind == 'int' else float)
+        out = self._number(value, where, int if kind == 'int' else float)
+        if self.choices and out not in self.choices:
+            raise ParameterError(f'{where}: must be {self.range_text()}, got {value!r}')
+        return out
 
     def _number(self, value, where, typ):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -144,7 +148,7 @@ class ParamSpec:
 
 
 def graph_parameters(period_description, timing_description):
-    """Return the specs of ``control_period_s`` and ``timing_mode``, shared by every node.
+    """Return the specs of ``control_period_s``, ``timing_mode``, ``axes``, shared by all nodes.
 
     The name, default, range and read-only flag are fixed here, once, because
     the graph only works if every node agrees on them (``chisel sim`` checks the
@@ -161,12 +165,15 @@ def graph_parameters(period_description, timing_description):
     Returns
     -------
     tuple of ParamSpec
-        ``(control_period_s, timing_mode)``.
+        ``(control_period_s, timing_mode, axes)``.
     """
     return (
         ParamSpec('control_period_s', 0.001, period_description, min=1e-5, max=0.1,
                   read_only=True),
         ParamSpec('timing_mode', 'realtime', timing_description, choices=TIMING_MODES,
+                  read_only=True),
+        ParamSpec('axes', 3, 'Joints of the graph: 3 = x y z [m]; 5 = x y z phi_y phi_z'
+                  ' [m, rad] (docs/design.md, "Five axes").', choices=NUM_AXES_CHOICES,
                   read_only=True),
     )
 

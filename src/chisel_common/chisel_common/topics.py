@@ -1,12 +1,34 @@
 """Default topic, frame and joint names of the chisel graph (docs/design.md, *Topic contract*)."""
 
 __all__ = [
-    'AXES', 'WRENCH', 'REFERENCE', 'FEEDFORWARD', 'TISSUE', 'COMMAND', 'JOINT_STATES',
+    'AXES', 'ROTATION_AXES', 'NUM_AXES_CHOICES', 'joint_names', 'feedforward_joints',
+    'WRENCH_COLUMNS', 'WRENCH', 'REFERENCE', 'FEEDFORWARD', 'TISSUE', 'COMMAND', 'JOINT_STATES',
     'CLOCK', 'DIAGNOSTICS', 'DRIVE_STATUS', 'GRAPH_TOPICS', 'TOPIC_TYPES', 'PUBLISHER_NODE',
     'FEEDFORWARD_JOINTS', 'TISSUE_JOINTS', 'SENSOR_FRAME',
 ]
 
+#: The translations [m] (REP-103).
 AXES = ('x', 'y', 'z')
+#: The device's rotations about y and z [rad] (paper section 2), on with ``axes: 5``.
+ROTATION_AXES = ('phi_y', 'phi_z')
+#: The values of the ``axes`` parameter: three translations, or those and two rotations.
+NUM_AXES_CHOICES = (3, 5)
+#: The wrench column (fx fy fz tx ty tz) that drives each joint.
+WRENCH_COLUMNS = {'x': 0, 'y': 1, 'z': 2, 'phi_y': 4, 'phi_z': 5}
+
+
+def joint_names(num_axes):
+    """The joint names of a graph with ``num_axes`` axes (3: x y z; 5: and phi_y phi_z)."""
+    if num_axes == 3:
+        return AXES
+    if num_axes == 5:
+        return AXES + ROTATION_AXES
+    raise ValueError(f'axes must be 3 or 5, got {num_axes!r}')
+
+
+def feedforward_joints(names):
+    """The feed-forward message's joints for the axes ``names`` (see FEEDFORWARD_JOINTS)."""
+    return tuple(names) + tuple(f'{a}_proper' for a in names)
 
 WRENCH = '/chisel/force_sensor/wrench'
 REFERENCE = '/chisel/virtual_model/reference'
@@ -52,7 +74,7 @@ PUBLISHER_NODE = {
 # controller can switch laws without waiting for the model node: the modified
 # model (Eq 19, 2 DOF) under the axis names, the proper model (Eq 9,
 # conventional) under '<axis>_proper'.
-FEEDFORWARD_JOINTS = AXES + tuple(f'{a}_proper' for a in AXES)
+FEEDFORWARD_JOINTS = feedforward_joints(AXES)
 
 # Supported object z, then the chiseling-axis situation (1 = contact, Eq 14)
 # and the split flag as 0/1 positions of pseudo-joints.

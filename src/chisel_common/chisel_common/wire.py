@@ -19,13 +19,15 @@ message from another publisher (other joint order, other frame id) is read
 correctly, just slower.
 """
 
+import functools
 import struct
 
 from . import topics
 
 __all__ = [
     'CdrError', 'JointStateLayout', 'WrenchLayout', 'decode_joint_state', 'decode_wrench',
-    'stamp_ns', 'JOINT_STATES', 'COMMAND', 'REFERENCE', 'FEEDFORWARD', 'TISSUE',
+    'stamp_ns', 'GraphLayouts', 'graph_layouts', 'JOINT_STATES', 'COMMAND', 'REFERENCE',
+    'FEEDFORWARD', 'TISSUE',
 ]
 
 _NS = 1_000_000_000
@@ -325,13 +327,47 @@ def decode_wrench(data):
 
 
 # ------------------------------------------------------------------ the graph's layouts
-#: Drive state: position and velocity per axis.
-JOINT_STATES = JointStateLayout(topics.AXES, position=True, velocity=True, effort=False)
-#: Velocity command per axis.
-COMMAND = JointStateLayout(topics.AXES, position=False, velocity=True, effort=False)
-#: Proper model on the raw force; effort = the raw force.
-REFERENCE = JointStateLayout(topics.AXES)
-#: Both feed-forward models on F_v; effort = F_v.
-FEEDFORWARD = JointStateLayout(topics.FEEDFORWARD_JOINTS)
-#: Supported object, situation, split; effort[0] = peak of a blow ending now.
-TISSUE = JointStateLayout(topics.TISSUE_JOINTS, position=True, velocity=False, effort=True)
+class GraphLayouts:
+    """The joint-state layouts of a graph with ``num_axes`` axes (3 or 5).
+
+    Attributes
+    ----------
+    names : tuple of str
+        The joints (``topics.joint_names(num_axes)``).
+    joint_states : JointStateLayout
+        Drive state: position and velocity per axis.
+    command : JointStateLayout
+        Velocity command per axis.
+    reference : JointStateLayout
+        Proper model on the raw force; effort = the raw force (torque on a rotation).
+    feedforward : JointStateLayout
+        Both feed-forward models on F_v; effort = F_v.
+    tissue : JointStateLayout
+        Supported object, situation, split; effort[0] = peak of a blow ending now.
+    """
+
+    def __init__(self, num_axes=3):
+        self.names = topics.joint_names(num_axes)
+        self.joint_states = JointStateLayout(self.names, position=True, velocity=True,
+                                             effort=False)
+        self.command = JointStateLayout(self.names, position=False, velocity=True,
+                                        effort=False)
+        self.reference = JointStateLayout(self.names)
+        self.feedforward = JointStateLayout(topics.feedforward_joints(self.names))
+        self.tissue = JointStateLayout(topics.TISSUE_JOINTS, position=True, velocity=False,
+                                       effort=True)
+
+
+@functools.lru_cache(maxsize=None)
+def graph_layouts(num_axes):
+    """The :class:`GraphLayouts` of ``num_axes`` axes (built once per count)."""
+    return GraphLayouts(num_axes)
+
+
+_THREE = graph_layouts(3)
+#: The three-axis layouts, by their old names.
+JOINT_STATES = _THREE.joint_states
+COMMAND = _THREE.command
+REFERENCE = _THREE.reference
+FEEDFORWARD = _THREE.feedforward
+TISSUE = _THREE.tissue

@@ -80,7 +80,8 @@ def test_missing_parameter_file(tmp_path):
 
 
 def test_graph_parameters_fix_everything_but_the_description():
-    period, mode = graph_parameters('Period of this node [s].', 'What the modes mean here.')
+    period, mode, axes = graph_parameters('Period of this node [s].',
+                                          'What the modes mean here.')
     assert (period.name, period.default, period.min, period.max, period.read_only) == (
         'control_period_s', 0.001, 1e-5, 0.1, True)
     assert (mode.name, mode.default, mode.choices, mode.read_only) == (
@@ -88,3 +89,7 @@ def test_graph_parameters_fix_everything_but_the_description():
     assert period.description == 'Period of this node [s].'
     with pytest.raises(ParameterError, match="must be one of realtime, lockstep"):
         mode.validate('fast')
+    assert (axes.name, axes.default, axes.read_only) == ('axes', 3, True)
+    assert axes.validate(5) == 5
+    with pytest.raises(ParameterError, match="'axes': must be one of 3, 5, got 4"):
+        axes.validate(4)

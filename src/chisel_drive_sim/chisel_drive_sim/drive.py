@@ -50,8 +50,9 @@ class Drive:
         ``K_m`` per axis [(m/s)/(m/s)], > 0.
     dt_s : float
         Control period [s].
-    velocity_limit_m_s : float
-        Largest velocity command the drive accepts [m/s].
+    velocity_limit_m_s : float or array_like
+        Largest velocity command the drive accepts, for all axes or per axis
+        [m/s] (a rotation's in rad/s).
     travel_min_m, travel_max_m : array_like
         Hard stops per axis [m].
     initial_position_m : array_like
@@ -64,11 +65,14 @@ class Drive:
         self.gain = _positive('gain', gain, like=self.time_constant_s)
         if not dt_s > 0.0:
             raise ValueError(f'dt_s must be > 0, got {dt_s}')
-        if not velocity_limit_m_s > 0.0:
-            raise ValueError(f'velocity_limit_m_s must be > 0, got {velocity_limit_m_s}')
         self.dt_s = float(dt_s)
-        self.velocity_limit_m_s = float(velocity_limit_m_s)
         n = self.time_constant_s.shape
+        limits = np.broadcast_to(np.asarray(velocity_limit_m_s, float), n)
+        if not np.all(limits > 0.0):
+            raise ValueError(f'velocity_limit_m_s must be > 0, got {velocity_limit_m_s}')
+        self.velocity_limit_m_s = float(limits[0]) if np.ndim(velocity_limit_m_s) == 0 \
+            else limits.copy()
+        self._limits = limits.tolist()
         self.travel_min_m = np.broadcast_to(np.asarray(travel_min_m, float), n).copy()
         self.travel_max_m = np.broadcast_to(np.asarray(travel_max_m, float), n).copy()
         if np.any(self.travel_min_m >= self.travel_max_m):
@@ -153,11 +157,10 @@ class Drive:
         n = self.num_axes
         u_in = as_floats(command_m_s, n)
         d_in = as_floats(disturbance_m_s, n)
-        limit = self.velocity_limit_m_s
         applied, saturated, at_stop = [], [], []
         rejected = False
         x_new, v_new = [], []
-        for i, (a, bv, cxv, bx, lo, hi) in enumerate(coefficients):
+        for i, ((a, bv, cxv, bx, lo, hi), limit) in enumerate(zip(coefficients, self._limits)):
             u = u_in[i]
             if not math.isfinite(u):
                 u, rejected = 0.0, True

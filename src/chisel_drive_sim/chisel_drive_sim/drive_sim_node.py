@@ -37,7 +37,7 @@ from chisel_common import ros, topics
 from chisel_common.messages import stamp_from_ns
 from chisel_common.params import ParamSpec
 from chisel_common.sync import TickSchedule
-from chisel_common.wire import CdrError, COMMAND
+from chisel_common.wire import CdrError, graph_layouts
 
 from .messages import joint_states_bytes
 from .parameters import DRIVE_PARAMETERS, make_drive
@@ -74,6 +74,7 @@ class DriveSimNode(Node):
         self._now_ns = ros.clock_ns(self)
         self.dt_ns = int(round(p['control_period_s'] * 1e9))
         self.max_steps = p['max_steps']
+        self._wire = graph_layouts(p['axes'])
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, qos)
@@ -133,7 +134,7 @@ class DriveSimNode(Node):
     # ---------------------------------------------------------------- commands
     def _on_command(self, data):
         try:
-            t_ns, u = COMMAND.decode(data, 'velocity', topics.AXES)
+            t_ns, u = self._wire.command.decode(data, 'velocity')
         except CdrError:
             self.bad_messages += 1
             return
@@ -194,7 +195,8 @@ class DriveSimNode(Node):
         for k in self.schedule.due(now):
             t_k = self.schedule.time_of(k)
             self._advance_to(t_k)
-            self.pub_state.publish(joint_states_bytes(t_k, *self.drive.state))
+            self.pub_state.publish(joint_states_bytes(t_k, *self.drive.state,
+                                                      self._wire.joint_states))
             self.k = k + 1
             self.steps += 1
             if self._command_rx_ns is not None and self._command is not self._zero \
@@ -267,7 +269,8 @@ class DriveSimNode(Node):
         t_ns = self.k * self.dt_ns
         if self.k % self.params.values['clock_every_steps'] == 0:
             self.pub_clock.publish(Clock(clock=stamp_from_ns(t_ns)))
-        self.pub_state.publish(joint_states_bytes(t_ns, *self.drive.state))
+        self.pub_state.publish(joint_states_bytes(t_ns, *self.drive.state,
+                                                  self._wire.joint_states))
 
     def _advance_lockstep(self):
         while not self.finished and self.started:

@@ -30,7 +30,7 @@ from chisel_common import ros, topics
 from chisel_common.messages import ns_from_stamp
 from chisel_common.params import ParamSpec
 from chisel_common.sync import TickSchedule
-from chisel_common.wire import JOINT_STATES, CdrError, WrenchLayout
+from chisel_common.wire import CdrError, WrenchLayout, graph_layouts
 
 from .parameters import FORCE_SENSOR_PARAMETERS
 from .recorded import read_bag_wrenches
@@ -137,12 +137,14 @@ class ForceSensorNode(Node):
 
     def _on_drive_state(self, data):
         try:
-            t_ns, x_d = JOINT_STATES.decode(data, 'position', topics.AXES)
-            _, v_d = JOINT_STATES.decode(data, 'velocity', topics.AXES)
+            # The hand acts on the translations x y z (the first three joints).
+            layout = graph_layouts(self.params.values['axes']).joint_states
+            t_ns, x_d = layout.decode(data, 'position')
+            _, v_d = layout.decode(data, 'velocity')
         except CdrError:
             self.bad_messages += 1
             return
-        self._drive_state = (x_d, v_d)
+        self._drive_state = (x_d[:3], v_d[:3])
         self._state_stamp = t_ns
         if self.mode == 'lockstep' and self._matched:
             self._publish_for_state(t_ns)

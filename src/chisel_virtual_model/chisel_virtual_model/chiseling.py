@@ -26,7 +26,9 @@ __all__ = ['ChiselingModel', 'ModelOutput']
 class ModelOutput:
     """The model's outputs at ``t_k`` (before its states advance).
 
-    All arrays have one entry per axis.
+    All arrays have one entry per axis: the translations x, y, z [m, N], then
+    with five axes the rotations phi_y, phi_z [rad, N m] (``force_n`` holds the
+    torques ty, tz there, as the rotational model renders them).
     """
 
     force_n: np.ndarray
@@ -64,19 +66,32 @@ class ChiselingModel:
         Largest plausible force magnitude; a sample beyond it, or non-finite,
         is rejected and the last good sample is used instead (docs/design.md, *Safety*).
     num_axes : int
+        Translational axes.
     walls : Walls, optional
         Workspace walls of all three models (docs/design.md, *Workspace walls*).
+    rotation : RotationalModel, optional
+        The rotations phi_y, phi_z (docs/design.md, *Five axes*): inputs and
+        outputs then have ``num_axes + 2`` entries, the torques ty, tz last.
+    torque_range_n_m : float
+        With ``rotation``: largest plausible torque magnitude; beyond it, or
+        non-finite, the sample is rejected like a bad force.
     """
 
     def __init__(self, contact, air, cutoff_rad_s, dt_s, chiseling_axis=1,
                  blow_detector=None, supported_object=None, force_range_n=2000.0, num_axes=3,
-                 walls=None):
+                 walls=None, rotation=None, torque_range_n_m=100.0):
         if not 0 <= chiseling_axis < num_axes:
             raise ValueError(f'chiseling_axis must be in [0, {num_axes}), got {chiseling_axis}')
         if not force_range_n > 0.0:
             raise ValueError(f'force_range_n must be > 0, got {force_range_n}')
+        if not torque_range_n_m > 0.0:
+            raise ValueError(f'torque_range_n_m must be > 0, got {torque_range_n_m}')
         self.chiseling_axis = int(chiseling_axis)
         self.force_range_n = float(force_range_n)
+        self.rotation = rotation
+        self._num_inputs = num_axes + (rotation.num_axes if rotation is not None else 0)
+        self._limits = [float(force_range_n)] * num_axes + \
+            [float(torque_range_n_m)] * (self._num_inputs - num_axes)
         self.low_pass = LowPassFilter(cutoff_rad_s, dt_s, num_axes)
         self.blow_detector = blow_detector or BlowDetector()
         self.supported_object = supported_object or SupportedObject()
@@ -84,16 +99,25 @@ class ChiselingModel:
         self.feedforward = VirtualModel(contact, air, dt_s, num_axes, modified=True, walls=walls)
         self.proper_feedforward = VirtualModel(contact, air, dt_s, num_axes, walls=walls)
         self._num_axes = num_axes
-        self.reset(np.zeros(num_axes))
+        self.reset(np.zeros(self._num_inputs))
+
+    @property
+    def num_axes(self):
+        """All axes: the translations, and the rotations if there are any."""
+        return self._num_inputs
 
     def reset(self, drive_position_m):
-        """Start over with every model at rest at the drive's position."""
+        """Start over with every model at rest at the drive's position (all axes)."""
+        x = as_floats(drive_position_m, self._num_inputs)
+        n = self._num_axes
         self.low_pass.reset(0.0)
         self.blow_detector.reset()
         self.supported_object.reset()
         for model in (self.reference, self.feedforward, self.proper_feedforward):
-            model.reset(drive_position_m)
-        self.last_force = [0.0] * self._num_axes
+            model.reset(x[:n])
+        if self.rotation is not None:
+            self.rotation.reset(x[n:])
+        self.last_force = [0.0] * self._num_inputs
         self.rejected_samples = 0
 
     def resync(self, drive_position_m, drive_velocity_m_s):
@@ -106,10 +130,13 @@ class ChiselingModel:
         low-pass filter keep their states: the tissue did not change, and the
         filtered force stays continuous.
         """
-        x = as_floats(drive_position_m, self._num_axes)
-        v = as_floats(drive_velocity_m_s, self._num_axes)
+        x = as_floats(drive_position_m, self._num_inputs)
+        v = as_floats(drive_velocity_m_s, self._num_inputs)
+        n = self._num_axes
         for model in (self.reference, self.feedforward, self.proper_feedforward):
-            model.reset(x, v)
+            model.reset(x[:n], v[:n])
+        if self.rotation is not None:
+            self.rotation.resync(x[n:], v[n:])
 
     def copy_state_from(self, other):
         """Take every state of ``other`` (a running model whose parameters changed)."""
@@ -123,15 +150,17 @@ class ChiselingModel:
         self.supported_object.split = other.supported_object.split
         self.last_force = list(other.last_force)
         self.rejected_samples = other.rejected_samples
+        if self.rotation is not None:
+            self.rotation.copy_state_from(other.rotation)
 
     def accept(self, force_n):
         """Return ``(force, rejected)``: the sample as floats, or the last good one if bad."""
         try:
-            f = as_floats(force_n, self._num_axes)
+            f = as_floats(force_n, self._num_inputs)
         except (ValueError, TypeError):
             f = None
-        limit = self.force_range_n
-        if f is None or not all(math.isfinite(v) and abs(v) <= limit for v in f):
+        if f is None or not all(math.isfinite(v) and abs(v) <= limit
+                                for v, limit in zip(f, self._limits)):
             self.rejected_samples += 1
             return list(self.last_force), True
         self.last_force = f
@@ -143,12 +172,14 @@ class ChiselingModel:
         Parameters
         ----------
         force_n : array_like
-            Raw force sample ``F_k`` per axis [N].
+            Raw force sample ``F_k`` per axis [N] (then the torques ty, tz [N m]).
         drive_position_m : array_like
-            Measured drive position ``x_d,k`` per axis [m].
+            Measured drive position ``x_d,k`` per axis [m] (then the angles [rad]).
         """
-        f, rejected = self.accept(force_n)
-        x_d = as_floats(drive_position_m, self._num_axes)
+        f_all, rejected = self.accept(force_n)
+        x_all = as_floats(drive_position_m, self._num_inputs)
+        n = self._num_axes
+        f, x_d = f_all[:n], x_all[:n]
         ax = self.chiseling_axis
         obj = self.supported_object
         peak = self.blow_detector.step(f[ax])
@@ -160,16 +191,27 @@ class ChiselingModel:
         z = [0.0] * self._num_axes
         z[ax] = obj.position_m
         ref, ff, ffp = self.reference, self.feedforward, self.proper_feedforward
+        if self.rotation is None:
+            f_out, f_v_out = f, f_v
+            (rx, rv), (fx, fv), (px, pv) = (ref.x, ref.v), (ff.x, ff.v), (ffp.x, ffp.v)
+        else:
+            rot = self.rotation
+            t_v, ((rrx, rrv), (rfx, rfv), (rpx, rpv)) = rot.outputs()
+            f_out, f_v_out = f + rot.clip(f_all[n:]), f_v + t_v
+            rx, rv, fx, fv = ref.x + rrx, ref.v + rrv, ff.x + rfx, ff.v + rfv
+            px, pv = ffp.x + rpx, ffp.v + rpv
         out = ModelOutput(
-            force_n=np.array(f), filtered_force_n=np.array(f_v),
-            reference_position_m=np.array(ref.x), reference_velocity_m_s=np.array(ref.v),
-            feedforward_position_m=np.array(ff.x), feedforward_velocity_m_s=np.array(ff.v),
-            proper_feedforward_position_m=np.array(ffp.x),
-            proper_feedforward_velocity_m_s=np.array(ffp.v),
+            force_n=np.array(f_out), filtered_force_n=np.array(f_v_out),
+            reference_position_m=np.array(rx), reference_velocity_m_s=np.array(rv),
+            feedforward_position_m=np.array(fx), feedforward_velocity_m_s=np.array(fv),
+            proper_feedforward_position_m=np.array(px),
+            proper_feedforward_velocity_m_s=np.array(pv),
             supported_position_m=obj.position_m, contact=contact, split=obj.split,
             blow_peak_n=peak, blow_advance_m=advance, rejected=rejected)
         ref.advance(f, contact_mask, z)
         ff.advance(f_v, contact_mask, z)
         ffp.advance(f_v, contact_mask, z)
         self.low_pass.advance(f)
+        if self.rotation is not None:
+            self.rotation.advance(f_all[n:], x_all[n:], contact)
         return out

@@ -4,10 +4,11 @@ from chisel_common.params import ParamSpec, ParameterError, graph_parameters
 from chisel_common.topics import AXES
 
 from .chiseling import ChiselingModel
+from .rotation import RotationalModel
 from .supported_object import BlowDetector, SupportedObject
 from .virtual_model import ModelParameters, Walls
 
-__all__ = ['VIRTUAL_MODEL_PARAMETERS', 'make_chiseling_model']
+__all__ = ['VIRTUAL_MODEL_PARAMETERS', 'make_chiseling_model', 'make_rotational_model']
 
 _POS = dict(min=0.0, min_exclusive=True)
 
@@ -57,6 +58,36 @@ VIRTUAL_MODEL_PARAMETERS = (
     ParamSpec('force_range_n', 2000.0,
               'Sensor range [N]: samples beyond it, or non-finite, are rejected.',
               max=1e6, **_POS),
+    # The rotations phi_y, phi_z (axes: 5). The paper gives no values: these
+    # are chosen in docs/design.md, "Five axes", after the translations'.
+    ParamSpec('rotation.contact.inertia_kg_m2', 0.36,
+              'Rotation in the cut: inertia J [kg m^2].', max=1e4, **_POS),
+    ParamSpec('rotation.contact.damping_nms_rad', 14.4,
+              'Rotation in the cut: damping [N m s/rad].', min=0.0, max=1e7),
+    ParamSpec('rotation.contact.stiffness_nm_rad', 144.0,
+              'Rotation in the cut: stiffness about the angle the cut began at [N m/rad].',
+              min=0.0, max=1e8),
+    ParamSpec('rotation.air.inertia_kg_m2', 0.05, 'Rotation in air: inertia J [kg m^2].',
+              max=1e4, **_POS),
+    ParamSpec('rotation.air.damping_nms_rad', 0.5, 'Rotation in air: damping [N m s/rad].',
+              min=0.0, max=1e7),
+    ParamSpec('rotation.workspace.min_rad', (-1.047198, -1.047198),
+              'Lower rotation wall per axis phi_y, phi_z [rad] (60 deg, 5 deg before the'
+              ' drive\'s hard stop).', min=-1.5, max=1.5, read_only=True),
+    ParamSpec('rotation.workspace.max_rad', (1.047198, 1.047198),
+              'Upper rotation wall per axis phi_y, phi_z [rad].', min=-1.5, max=1.5,
+              read_only=True),
+    ParamSpec('rotation.workspace.stiffness_nm_rad', 2500.0, 'Rotation wall stiffness'
+              ' [N m/rad].', max=1e8, **_POS),
+    ParamSpec('rotation.workspace.damping_nms_rad', 22.0,
+              'Rotation wall damping [N m s/rad] (with the air inertia, about critical).',
+              min=0.0, max=1e7),
+    ParamSpec('rotation.torque_limit_nm', 7.5,
+              'Display torque range [N m]: the rotational model is driven by the torque'
+              ' clipped to +-this (device maximum 7.5).', max=1e3, **_POS),
+    ParamSpec('rotation.torque_range_nm', 100.0,
+              'Sensor torque range [N m]: samples beyond it, or non-finite, are rejected.',
+              max=1e6, **_POS),
     ParamSpec('stale_timeout_s', 0.005,
               'Realtime mode: drive state older than this is stale (counted in diagnostics)'
               ' [s].', max=1.0, **_POS),
@@ -82,9 +113,26 @@ def make_chiseling_model(params):
         walls = Walls(params['workspace.min_m'], params['workspace.max_m'],
                       params['workspace.stiffness_n_m'], params['workspace.damping_ns_m']) \
             if params['workspace.walls'] else None
+        rotation = make_rotational_model(params) if params['axes'] == 5 else None
         return ChiselingModel(contact, air, params['low_pass.cutoff_rad_s'],
                               params['control_period_s'],
                               AXES.index(params['chiseling_axis']), blows, tissue,
-                              params['force_range_n'], walls=walls)
+                              params['force_range_n'], walls=walls, rotation=rotation,
+                              torque_range_n_m=params['rotation.torque_range_nm'])
     except ValueError as exc:
         raise ParameterError(f'virtual_model: {exc}') from None
+
+
+def make_rotational_model(params):
+    """Build the :class:`RotationalModel` of phi_y, phi_z from resolved parameters."""
+    contact = ModelParameters(params['rotation.contact.inertia_kg_m2'],
+                              params['rotation.contact.damping_nms_rad'],
+                              params['rotation.contact.stiffness_nm_rad'])
+    air = ModelParameters(params['rotation.air.inertia_kg_m2'],
+                          params['rotation.air.damping_nms_rad'], 0.0)
+    walls = Walls(params['rotation.workspace.min_rad'], params['rotation.workspace.max_rad'],
+                  params['rotation.workspace.stiffness_nm_rad'],
+                  params['rotation.workspace.damping_nms_rad']) \
+        if params['workspace.walls'] else None
+    return RotationalModel(contact, air, params['low_pass.cutoff_rad_s'],
+                           params['control_period_s'], walls, params['rotation.torque_limit_nm'])

@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 from chisel_common import ros, topics
 from chisel_common.params import ParamSpec
 from chisel_common.sync import StampJoin
-from chisel_common.wire import CdrError, JOINT_STATES, WrenchLayout
+from chisel_common.wire import CdrError, WrenchLayout, graph_layouts
 
 from .messages import output_bytes
 from .parameters import VIRTUAL_MODEL_PARAMETERS, make_chiseling_model
@@ -60,6 +60,9 @@ class VirtualModelNode(Node):
         self.model = None
         self.params = ros.ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
+        self._wire = graph_layouts(self.params.values['axes'])
+        # The wrench columns driving the model's axes (fx fy fz, then ty tz).
+        self._columns = [topics.WRENCH_COLUMNS[a] for a in self._wire.names]
         self._now_ns = ros.clock_ns(self)
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
@@ -110,7 +113,7 @@ class VirtualModelNode(Node):
         except CdrError:
             self.bad_messages += 1
             return
-        force = wrench[:3]
+        force = [wrench[c] for c in self._columns]
         if self.mode == 'lockstep':
             for t, (x_d, f) in self._join.put('wrench', t_ns, force):
                 self._compute(t, f, x_d)
@@ -142,9 +145,9 @@ class VirtualModelNode(Node):
 
     def _resync_to_drive(self, at_rest=False):
         if at_rest:
-            v_d = [0.0] * len(topics.AXES)  # the drive is gone: its last velocity is void
+            v_d = [0.0] * len(self._wire.names)  # the drive is gone: its velocity is void
         else:
-            _, v_d = JOINT_STATES.decode(self._latest_state_data, 'velocity', topics.AXES)
+            _, v_d = self._wire.joint_states.decode(self._latest_state_data, 'velocity')
         self.model.resync(self._latest_state, v_d)
         self.get_logger().info('the loop was broken: models held on the drive',
                                throttle_duration_sec=1.0)
@@ -164,7 +167,7 @@ class VirtualModelNode(Node):
 
     def _on_state(self, data):
         try:
-            t_ns, x_d = JOINT_STATES.decode(data, 'position', topics.AXES)
+            t_ns, x_d = self._wire.joint_states.decode(data, 'position')
         except CdrError:
             self.bad_messages += 1
             return
@@ -191,7 +194,7 @@ class VirtualModelNode(Node):
         # ChiselingModel.step calls accept(): non-finite or out-of-range samples
         # are replaced by the last good one and counted (docs/design.md, Safety).
         out = model.step(force, x_d)
-        reference, feedforward, tissue = output_bytes(t_ns, out)
+        reference, feedforward, tissue = output_bytes(t_ns, out, self._wire)
         self.pub_reference.publish(reference)
         self.pub_feedforward.publish(feedforward)
         self.pub_tissue.publish(tissue)
