@@ -38,3 +38,8 @@ scenario:
     fx:
       # a little sideways wobble of the hand
       - {type: sine, start_s: 0.0, end_s: 7.5, amplitude: 0.2, frequency_hz: 0.7}
+    # a small wrist twist (five axes: phi_y, phi_z; ignored with three)
+    ty:
+      - {type: sine, start_s: 0.0, end_s: 7.5, amplitude: 0.03, frequency_hz: 0.4}
+    tz:
+      - {type: sine, start_s: 0.0, end_s: 7.5, amplitude: 0.03, frequency_hz: 0.25}

@@ -39,6 +39,7 @@ from .parameters import ADMITTANCE_PARAMETERS, make_admittance_law
 
 __all__ = ['AdmittanceNode', 'main']
 
+
 class AdmittanceNode(Node):
     """Runs :class:`~chisel_admittance.admittance_law.AdmittanceLaw` once per cycle."""
 

@@ -137,12 +137,14 @@ def _link_figures(link):
 
 
 def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, shape,
-                   summarize, netns=None):
+                   summarize, netns=None, axes=None):
     """One floor, one realtime and one lock-step run; return their figures.
 
     ``summarize`` is the CLI's ``run_and_summarize`` (runs the graph, reads
     the bag back). ``netns``: a created
-    :class:`~chisel_bringup.netns.NetnsPair`, for two hosts.
+    :class:`~chisel_bringup.netns.NetnsPair`, for two hosts. ``axes``: the
+    graph's axes (default: the config file's); the floor relays three-axis
+    messages either way (its bytes differ by 16 per message).
     """
     from .graph import run_floor
 
@@ -156,12 +158,12 @@ def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, sha
                           netns=netns)
         rt, rt_analysis, timing = summarize(config, scenario, 'two_dof', 'realtime',
                                             out_dir / 'realtime', duration_s, shape=shape,
-                                            extra_params=extra, netns=netns)
+                                            extra_params=extra, netns=netns, axes=axes)
     finally:
         _stop_load(busy)
     ls, ls_analysis, _ = summarize(config, scenario, 'two_dof', 'lockstep',
                                    out_dir / 'lockstep', duration_s, extra_params=extra,
-                                   netns=netns)
+                                   netns=netns, axes=axes)
     realtime = _realtime_figures(rt, timing)
     realtime['control_period_s'] = period_s or 0.001
     realtime['outcome'] = _outcome(rt_analysis, ls_analysis)
@@ -215,6 +217,7 @@ def format_bench(figures):
     lines = [f"chisel bench: median of {settings.get('repeat', 1)} runs of"
              f" {settings.get('duration_s', 0):g} s, {settings.get('shape', '')} shape,"
              f" control period {rt.get('control_period_s', 0.001) * 1e3:g} ms,"
+             f" {settings.get('axes', 3)} axes,"
              f" {settings.get('load', 0)} busy background processes" + _hosts(settings),
              f"{'figure':34s} {'target':>10s} {'realtime':>10s} {'floor':>10s} {'ratio':>7s}"]
     rows = [('sensor sample -> command applied p50 [ms]', 'latency_p50_ms'),

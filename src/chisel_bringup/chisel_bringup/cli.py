@@ -12,7 +12,8 @@ from pathlib import Path
 
 from chisel_admittance.admittance_law import PAPER_CONTROLLERS
 
-from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers, require_empty_dir
+from .cli_common import (CONTROLLER_CHOICES, UserError, add_axes_argument, expand_controllers,
+                         require_empty_dir)
 
 __all__ = ['main', 'UserError']
 
@@ -22,6 +23,7 @@ def _common(p, out=True):
                    help='ROS 2 parameter file (default: %(default)s)')
     p.add_argument('--scenario', default=None,
                    help='operator scenario YAML (default: the force_sensor scenario_file)')
+    add_axes_argument(p)
     if out:
         p.add_argument('--out', default=None, help='bag directory to write')
 
@@ -34,7 +36,7 @@ def _load(args, controller=None):
 
     overrides = {'admittance': {'controller': controller}} if controller else None
     try:
-        config = load_config(args.config, overrides)
+        config = load_config(args.config, overrides, axes=args.axes)
         path = args.scenario or config['force_sensor']['scenario_file']
         scenario = Scenario.from_yaml(path)
     except (ParameterError, ScenarioError) as exc:
@@ -51,7 +53,8 @@ def _load_operator(args, controller):
     from .config import load_config
 
     try:
-        config = load_config(args.config, {'admittance': {'controller': controller}})
+        config = load_config(args.config, {'admittance': {'controller': controller}},
+                             axes=args.axes)
         path = args.scenario or config['force_sensor']['scenario_file']
         operator = load_operator(path, config['drive_sim']['control_period_s'])
     except (ParameterError, ScenarioError) as exc:
@@ -214,7 +217,7 @@ def cmd_demo(args):
         if run_dir.exists():
             shutil.rmtree(run_dir)  # the demo's own output from an earlier run
         result, analysis, timing = run_and_summarize(args.config, scenario, controller,
-                                                     'lockstep', run_dir)
+                                                     'lockstep', run_dir, axes=args.axes)
         results[controller] = analysis
         runs.append(read_run(result.bag_dir))
         print(f'== {controller}: lock-step graph, {result.num_samples} cycles in'
@@ -251,7 +254,8 @@ def cmd_soak(args):
             print(format_interval(rec), flush=True)
     try:
         result = run_soak(args.config, args.scenario, out, duration_s=args.minutes * 60.0,
-                          interval_s=args.interval, shape=args.shape, on_interval=show)
+                          interval_s=args.interval, shape=args.shape, on_interval=show,
+                          axes=args.axes)
     except (SoakError, OSError, ValueError) as exc:
         raise UserError(str(exc)) from None
     (out / 'soak.json').write_text(json.dumps(result, indent=2) + '\n')

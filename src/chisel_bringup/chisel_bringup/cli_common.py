@@ -7,8 +7,10 @@ A module of its own so that ``python -m chisel_bringup.cli`` (where ``cli`` is
 from pathlib import Path
 
 from chisel_admittance.admittance_law import CONTROLLERS, PAPER_CONTROLLERS
+from chisel_common.topics import NUM_AXES_CHOICES
 
-__all__ = ['UserError', 'require_empty_dir', 'CONTROLLER_CHOICES', 'expand_controllers']
+__all__ = ['UserError', 'require_empty_dir', 'CONTROLLER_CHOICES', 'expand_controllers',
+           'add_axes_argument']
 
 #: ``--controller`` choices: one law, ``both`` (the paper's two) or ``all`` three.
 CONTROLLER_CHOICES = CONTROLLERS + ('both', 'all')
@@ -21,6 +23,13 @@ def expand_controllers(choice):
     if choice == 'all':
         return PAPER_CONTROLLERS[::-1] + CONTROLLERS[2:]
     return (choice,)
+
+
+def add_axes_argument(parser):
+    """Add ``--axes {3,5}``: the ``axes`` parameter of every node (default: the file's)."""
+    parser.add_argument('--axes', type=int, choices=NUM_AXES_CHOICES, default=None,
+                        help='joints: 3 (x y z) or 5 (x y z phi_y phi_z); default: the'
+                        " config file's axes")
 
 
 class UserError(Exception):

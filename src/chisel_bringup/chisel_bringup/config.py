@@ -14,7 +14,7 @@ from chisel_drive_sim.parameters import DRIVE_PARAMETERS
 from chisel_force_sensor.parameters import FORCE_SENSOR_PARAMETERS
 from chisel_virtual_model.parameters import VIRTUAL_MODEL_PARAMETERS
 
-__all__ = ['NODE_PARAMETERS', 'DEFAULT_CONFIG', 'load_config']
+__all__ = ['NODE_PARAMETERS', 'DEFAULT_CONFIG', 'axes_overrides', 'load_config']
 
 #: Node name -> its parameter specs, in graph order.
 NODE_PARAMETERS = {
@@ -27,7 +27,19 @@ NODE_PARAMETERS = {
 DEFAULT_CONFIG = Path('config/chisel.yaml')
 
 
-def load_config(path=DEFAULT_CONFIG, overrides=None):
+def axes_overrides(axes, overrides=None):
+    """``overrides`` (``{node: {name: value}}``) with ``axes`` set for every node.
+
+    ``axes`` None leaves them as they are (the file decides).
+    """
+    out = {node: dict(values) for node, values in (overrides or {}).items()}
+    if axes is not None:
+        for node in NODE_PARAMETERS:
+            out.setdefault(node, {})['axes'] = axes
+    return out
+
+
+def load_config(path=DEFAULT_CONFIG, overrides=None, axes=None):
     """Read and validate the parameter file for every node.
 
     Parameters
@@ -37,6 +49,9 @@ def load_config(path=DEFAULT_CONFIG, overrides=None):
     overrides : dict, optional
         ``{node: {name: value}}`` applied on top of the file (e.g. the
         ``--controller`` flag).
+    axes : {3, 5}, optional
+        The ``axes`` parameter of every node (the ``--axes`` flag); default:
+        the file's.
 
     Returns
     -------
@@ -48,6 +63,7 @@ def load_config(path=DEFAULT_CONFIG, overrides=None):
     ParameterError
         One line naming the file, node and parameter at fault.
     """
+    overrides = axes_overrides(axes, overrides)
     sections = load_parameter_file(path)
     known = {'/**'} | {f'/chisel/{n}' for n in NODE_PARAMETERS} | set(NODE_PARAMETERS) \
         | {f'chisel/{n}' for n in NODE_PARAMETERS}

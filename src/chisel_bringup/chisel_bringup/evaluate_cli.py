@@ -7,7 +7,8 @@ subcommands start fast.
 import os
 from pathlib import Path
 
-from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers, require_empty_dir
+from .cli_common import (CONTROLLER_CHOICES, UserError, add_axes_argument, expand_controllers,
+                         require_empty_dir)
 
 __all__ = ['register']
 
@@ -27,7 +28,7 @@ def cmd_evaluate(args):
     if args.jobs < 1:
         raise UserError(f'--jobs must be >= 1, got {args.jobs}')
     try:
-        config = load_config(args.config)
+        config = load_config(args.config, axes=args.axes)
         family = load_family(args.family)
         members = family.members(config['drive_sim']['control_period_s'])
     except (ParameterError, ScenarioError) as exc:
@@ -67,6 +68,7 @@ def register(sub):
                    help='one law, both (the paper\'s two) or all three (default: %(default)s)')
     p.add_argument('--out', default=None,
                    help='output directory, new or empty (default: out/evaluate/NAME)')
+    add_axes_argument(p)
     p.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                    help='worker processes (default: the number of cores, %(default)s)')
     p.set_defaults(func=cmd_evaluate)

@@ -181,7 +181,7 @@ def _stop(procs, timeout_s=5.0):
 def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
               out_dir='graph_run', *, duration_s=None, extra_params=None, timeout_s=120.0,
               env=None, on_started=None, margin_s=2.0, force_bag=None, shape='container',
-              recorder='composed', netns=None):
+              recorder='composed', netns=None, axes=None):
     """Start the graph, run the scenario to its end, stop everything, return the result.
 
     Parameters
@@ -220,6 +220,8 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         Two hosts: a created pair; each node runs on its side (:data:`SIDES`),
         one container per side in the container shape, with
         :func:`two_host_env` pointing at the other side. ``env`` is the base.
+    axes : {3, 5}, optional
+        The ``axes`` of every node (default: the config file's).
 
     Returns
     -------
@@ -243,7 +245,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     out_dir = Path(out_dir).resolve()
     (out_dir / 'logs').mkdir(parents=True, exist_ok=True)
     bag_dir = out_dir / 'bag'
-    config = load_config(config_path)
+    config = load_config(config_path, axes=axes)
     # The run's period: the config's, unless the run overrides it (chisel bench --period).
     dt_s = (extra_params or {}).get('drive_sim', {}).get(
         'control_period_s', config['drive_sim']['control_period_s'])
@@ -291,6 +293,9 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                                       start_barrier=ends)
     else:
         params['force_sensor'].update(start_barrier=ends, start_delay_s=0.5)
+    if axes is not None:
+        for values in params.values():
+            values['axes'] = axes
     for node, values in (extra_params or {}).items():
         params.setdefault(node, {}).update(values)
     overrides = out_dir / 'overrides.yaml'

@@ -5,7 +5,8 @@ import json
 from pathlib import Path
 
 
-from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers, require_empty_dir
+from .cli_common import (CONTROLLER_CHOICES, UserError, add_axes_argument, expand_controllers,
+                         require_empty_dir)
 from .graph import SHAPES
 
 __all__ = ['register']
@@ -28,6 +29,7 @@ def register(sub):
     p.add_argument('--shape', choices=SHAPES, default='container',
                    help='one container process for the graph, or one process per node'
                    ' (default %(default)s)')
+    add_axes_argument(p)
     _netns_arguments(p)
     p.set_defaults(func=cmd_graph)
 
@@ -47,6 +49,7 @@ def register(sub):
                    help='deployment of the realtime graph (default %(default)s)')
     p.add_argument('--out', default='out/bench')
     p.add_argument('--json', action='store_true')
+    add_axes_argument(p)
     _netns_arguments(p)
     p.set_defaults(func=cmd_bench)
 
@@ -134,7 +137,7 @@ def cmd_graph(args):
             run_dir = out / controller if len(controllers) > 1 else out
             result, analysis, timing = run_and_summarize(
                 args.config, args.scenario, controller, args.mode, run_dir, args.duration,
-                args.force_bag, shape=args.shape, netns=netns)
+                args.force_bag, shape=args.shape, netns=netns, axes=args.axes)
             analyses[controller] = analysis
             print(f'== chisel graph --mode {args.mode} --controller {controller}: bag'
                   f' {result.bag_dir}')
@@ -166,6 +169,7 @@ def cmd_bench(args):
     for path in (args.config, args.scenario):
         if not Path(path).is_file():
             raise UserError(f'{path}: no such file')
+    axes = args.axes or _config_axes(args.config)
     out = require_empty_dir(args.out)
     runs = []
     with two_hosts(args) as netns:
@@ -175,18 +179,30 @@ def cmd_bench(args):
             runs.append(run_bench_once(args.config, args.scenario, out / f'run{i + 1}',
                                        duration_s=args.duration, load=args.load,
                                        period_s=args.period, shape=args.shape,
-                                       summarize=run_and_summarize, netns=netns))
+                                       summarize=run_and_summarize, netns=netns,
+                                       axes=axes))
     figures = median_figures(runs)
     figures['settings'] = {'duration_s': args.duration, 'repeat': args.repeat,
                            'load': args.load, 'shape': args.shape,
                            'control_period_s': figures['realtime'].get('control_period_s'),
-                           'netns': args.netns, 'netem_delay_ms': args.netem_delay}
+                           'netns': args.netns, 'netem_delay_ms': args.netem_delay,
+                           'axes': axes}
     figures['runs'] = runs
     if args.json:
         print(json.dumps(figures, indent=2))
     else:
         print(format_bench(figures))
     return 0
+
+
+def _config_axes(path):
+    from chisel_common.params import ParameterError
+
+    from .config import load_config
+    try:
+        return load_config(path)['drive_sim']['axes']
+    except ParameterError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _format_link(link, netns):

@@ -260,7 +260,7 @@ def _growth(intervals, name, start):
 
 
 def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='container',
-             env=None, on_interval=None):
+             env=None, on_interval=None, axes=None):
     """Run the realtime graph with the recorder for ``duration_s``, sampled every ``interval_s``.
 
     Parameters
@@ -277,6 +277,8 @@ def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='c
         Environment of the graph's processes.
     on_interval : callable, optional
         ``on_interval(record)`` with each interval's record as it is taken.
+    axes : {3, 5}, optional
+        The graph's axes (default: the config file's).
 
     Returns
     -------
@@ -312,7 +314,7 @@ def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='c
                 config, scenario, 'two_dof', 'realtime', out_dir,
                 duration_s=duration_s + TAIL_S,
                 env=env, on_started=on_started, shape=shape,
-                timeout_s=duration_s + 120.0, margin_s=30.0)
+                timeout_s=duration_s + 120.0, margin_s=30.0, axes=axes)
         except (GraphError, OSError, ValueError) as exc:
             outcome['error'] = exc
         finally:

@@ -90,7 +90,7 @@ def _descriptor(spec):
             from_value=_INT_MIN if spec.min is None else int(spec.min),
             to_value=_INT_MAX if spec.max is None else int(spec.max), step=0)]
     if spec.choices:
-        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+        desc.additional_constraints = 'one of: ' + ', '.join(map(str, spec.choices))
     return desc
 
 

@@ -30,6 +30,7 @@ def feedforward_joints(names):
     """The feed-forward message's joints for the axes ``names`` (see FEEDFORWARD_JOINTS)."""
     return tuple(names) + tuple(f'{a}_proper' for a in names)
 
+
 WRENCH = '/chisel/force_sensor/wrench'
 REFERENCE = '/chisel/virtual_model/reference'
 FEEDFORWARD = '/chisel/virtual_model/feedforward'

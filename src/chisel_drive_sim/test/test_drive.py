@@ -144,3 +144,17 @@ def test_advance_keeps_the_limits_and_rejects_negative_spans():
     assert drive.position[1] == 0.0  # NaN applied as zero
     with pytest.raises(ValueError, match='duration_s'):
         drive.advance([0.0, 0.0, 0.0], -1e-3)
+
+
+def test_a_velocity_limit_per_axis_limits_each_axis():
+    drive = Drive([0.005] * 5, [1.0] * 5, 0.001, [0.76] * 3 + [20.61] * 2,
+                  [-0.145] * 3 + [-1.134464] * 2, [0.145] * 3 + [1.134464] * 2, [0.0] * 5)
+    step = drive.step([1.0, -1.0, 0.5, 30.0, -10.0])
+    assert step.applied_command.tolist() == [0.76, -0.76, 0.5, 20.61, -10.0]
+    assert step.saturated.tolist() == [True, True, False, True, False]
+    for _ in range(2000):
+        drive.step([0.0, 0.0, 0.0, 30.0, -30.0])
+    # At the hard stops, never beyond.
+    assert drive.position[3:].tolist() == [1.134464, -1.134464]
+    with pytest.raises(ValueError, match='velocity_limit_m_s must be > 0'):
+        Drive([0.005] * 2, [1.0] * 2, 0.001, [0.76, 0.0], -0.1, 0.1, 0.0)

@@ -43,11 +43,12 @@ def output_bytes(t_ns, out, layouts=graph_layouts(3)):
     f_v = out.filtered_force_n.tolist()
     return (
         layouts.reference.encode(t_ns, out.reference_position_m.tolist(),
-                         out.reference_velocity_m_s.tolist(), out.force_n.tolist()),
+                                 out.reference_velocity_m_s.tolist(), out.force_n.tolist()),
         layouts.feedforward.encode(
             t_ns, out.feedforward_position_m.tolist() + out.proper_feedforward_position_m.tolist(),
             out.feedforward_velocity_m_s.tolist() + out.proper_feedforward_velocity_m_s.tolist(),
             f_v + f_v),
-        layouts.tissue.encode(t_ns, (out.supported_position_m, float(out.contact), float(out.split)),
-                      (out.blow_peak_n, 0.0, 0.0)),
+        layouts.tissue.encode(t_ns,
+                              (out.supported_position_m, float(out.contact), float(out.split)),
+                              (out.blow_peak_n, 0.0, 0.0)),
     )
