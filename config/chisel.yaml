@@ -8,6 +8,7 @@
   ros__parameters:
     control_period_s: 0.001        # 1 kHz control rate
     timing_mode: realtime          # realtime | lockstep (chisel graph sets it per run)
+    axes: 5                        # 5: x y z phi_y phi_z; 3: x y z (docs/design.md, "Five axes")
 
 /chisel/force_sensor:
   ros__parameters:
@@ -41,6 +42,21 @@
       stiffness_n_m: 1.0e5
       damping_ns_m: 900.0
     force_range_n: 2000.0
+    rotation:                      # phi_y, phi_z (axes: 5); values chosen in docs/design.md
+      contact:                     # blade in the cut: tilting it is resisted
+        inertia_kg_m2: 0.36
+        damping_nms_rad: 14.4
+        stiffness_nm_rad: 144.0
+      air:
+        inertia_kg_m2: 0.05
+        damping_nms_rad: 0.5
+      workspace:                   # walls 5 deg before the drive's 65 deg stops
+        min_rad: [-1.047198, -1.047198]
+        max_rad: [1.047198, 1.047198]
+        stiffness_nm_rad: 2500.0
+        damping_nms_rad: 22.0
+      torque_limit_nm: 7.5         # the display's torque range (paper section 2)
+      torque_range_nm: 100.0
 
 /chisel/admittance:
   ros__parameters:
@@ -56,6 +72,16 @@
       drive_time_constant_s: [0.00493, 0.00491, 0.00576]   # the drive it inverts (Eq 8)
       drive_gain: [1.0, 1.0, 1.0]
     velocity_limit_m_s: 0.76
+    rotation:                      # phi_y, phi_z (axes: 5)
+      phase_lead:                  # the rotational drive has the translations' form
+        gain_per_s: 3.0
+        alpha: 1.46
+        time_constant_s: 0.42
+      model_following:
+        gain_per_s: 30.0
+        drive_time_constant_s: [0.005, 0.005]
+        drive_gain: [1.0, 1.0]
+      velocity_limit_rad_s: 20.61  # 1181 deg/s
     switch_ramp_s: 0.05
     watchdog:
       timeout_s: 0.003
@@ -68,4 +94,9 @@
     travel_min_m: [-0.145, -0.145, -0.145]
     travel_max_m: [0.145, 0.145, 0.145]
     initial_position_m: [0.0, -0.02, 0.0]
+    rotation:                      # phi_y, phi_z (axes: 5); T_m, K_m assumed (docs/design.md)
+      time_constant_s: [0.005, 0.005]
+      gain: [1.0, 1.0]
+      velocity_limit_rad_s: 20.61  # 1181 deg/s
+      travel_rad: 1.134464         # hard stops at +-65 deg
     command_timeout_s: 0.003

@@ -38,11 +38,12 @@ def test_bad_parameter_is_one_line_error(processes, tmp_path):
     assert "parameter 'low_pass.cutoff_rad_s'" in err and len(err.strip().splitlines()) == 1
 
 
-def _simulate(controller):
+def _simulate(controller, axes=None):
     from chisel_bringup.config import load_config
     from chisel_bringup.simulator import Simulation
     from chisel_force_sensor.scenario import Scenario
-    config = load_config(CONFIG, overrides={'admittance': {'controller': controller}})
+    config = load_config(CONFIG, overrides={'admittance': {'controller': controller}},
+                         axes=axes)
     dt = config['drive_sim']['control_period_s']
     scenario = Scenario.from_yaml(SCENARIO)
     return Simulation(config).run(scenario.samples(dt)), scenario.duration_s
@@ -51,16 +52,19 @@ def _simulate(controller):
 # The processes shape is not in this list: between processes a reader can be matched
 # after the ring has started (docs/graph.md, "Known limits"); it is tested in realtime
 # (test_realtime_nodes_publish_and_faults) and at start-up (test_graph_names_a_node...).
-@pytest.mark.parametrize('controller, shape', [('two_dof', 'container'),
-                                               ('conventional', 'container'),
-                                               ('model_following', 'container')])
-def test_lockstep_equals_simulator(controller, shape, tmp_path):
+# Five axes is the default (config/chisel.yaml); three stay available.
+@pytest.mark.parametrize('controller, shape, axes', [('two_dof', 'container', 5),
+                                                     ('conventional', 'container', 5),
+                                                     ('model_following', 'container', 5),
+                                                     ('two_dof', 'container', 3)])
+def test_lockstep_equals_simulator(controller, shape, axes, tmp_path):
     from chisel_bringup.graph import run_graph
     from chisel_bringup.run_data import read_run
     result = run_graph(CONFIG, SCENARIO, controller, 'lockstep', tmp_path / 'run',
-                       timeout_s=90.0, shape=shape)
-    sim, duration_s = _simulate(controller)
+                       timeout_s=90.0, shape=shape, axes=axes)
+    sim, duration_s = _simulate(controller, axes)
     run = read_run(result.bag_dir)
+    assert run.num_axes == sim.num_axes == axes
     assert run.num_samples == sim.num_samples
     np.testing.assert_array_equal(run.t_ns, sim.t_ns)
     for name, expected in sim.arrays().items():

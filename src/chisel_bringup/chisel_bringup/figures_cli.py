@@ -6,6 +6,8 @@ other subcommands start fast.
 
 import math
 
+from chisel_common.topics import joint_names
+
 from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers
 
 __all__ = ['register']
@@ -170,7 +172,7 @@ def register(sub):
     p.add_argument('bags', nargs='+', metavar='BAG',
                    help='one bag, or two (e.g. conventional then two_dof) to overlay')
     p.add_argument('-o', '--output', required=True, metavar='FIG.png', help='PNG to write')
-    p.add_argument('--axis', choices=('x', 'y', 'z'), default=None,
+    p.add_argument('--axis', choices=joint_names(5), default=None,
                    help='axis to draw (default: the chiseling axis recorded in the bag)')
     p.add_argument('--labels', nargs='+', default=None, metavar='NAME',
                    help='legend names of the bags (default: their controllers)')

@@ -18,9 +18,10 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator
 
-from chisel_common.topics import AXES
+from chisel_common.topics import ROTATION_AXES, WRENCH_COLUMNS
 
 from .analysis import PHASES, error_figures, find_events, phase_labels
+from .report import axis_unit
 
 __all__ = ['plot_run', 'plot_bode', 'plot_sweep', 'RUN_FIGSIZE_IN', 'DPI']
 
@@ -132,8 +133,9 @@ def plot_run(runs, path, *, labels=None, axis=None):
         PNG to write (parent directories are created).
     labels : sequence of str, optional
         Legend names of the runs; default from each run's controller.
-    axis : {'x', 'y', 'z'}, optional
-        Default: the chiseling axis of the first run.
+    axis : {'x', 'y', 'z', 'phi_y', 'phi_z'}, optional
+        Default: the chiseling axis of the first run. A rotation (five-axis
+        runs) is drawn in deg, deg/s and N m.
 
     Returns
     -------
@@ -142,9 +144,15 @@ def plot_run(runs, path, *, labels=None, axis=None):
     runs, labels = _runs_and_labels(runs, labels)
     colors = _run_colors(runs)
     axis = axis or runs[0].meta.get('chiseling_axis', 'y')
-    if axis not in AXES:
-        raise ValueError(f'axis must be one of {AXES}, got {axis!r}')
-    i = AXES.index(axis)
+    names = runs[0].axis_names
+    if axis not in names:
+        raise ValueError(f'axis must be one of {", ".join(names)} (the run\'s joints),'
+                         f' got {axis!r}')
+    i = names.index(axis)
+    w = WRENCH_COLUMNS[axis]   # the wrench column driving this joint
+    rotation = axis in ROTATION_AXES
+    scale, x_unit, v_unit = axis_unit(axis)
+    f_name, f_unit = ('torque τ', 'N m') if rotation else ('force F', 'N')
     on_chiseling_axis = axis == runs[0].meta.get('chiseling_axis', 'y')
     width_mm = float(runs[0].meta.get('tissue_width_m', 0.01)) * 1e3
     for r in runs:
@@ -196,22 +204,20 @@ def plot_run(runs, path, *, labels=None, axis=None):
         for ts in split_times:
             ax.axvline(ts, color='black', lw=1.6, zorder=1)
 
-    scale = 1e3   # m -> mm
-
     # (a) force: the operator force is the same in both runs when replayed.
     ax = panels['a']
     same_force = len(runs) == 1 or (runs[0].num_samples == runs[1].num_samples and np.array_equal(
-        runs[0].wrench[:, i], runs[1].wrench[:, i]))
+        runs[0].wrench[:, w], runs[1].wrench[:, w]))
     force_runs = runs[:1] if same_force else runs
     for k, r in enumerate(force_runs):
         suffix = '' if same_force else f' ({labels[k]})'
-        ax.plot(per_run[k]['t'], r.wrench[:, i], color=RAW_FORCE_COLOR if same_force
+        ax.plot(per_run[k]['t'], r.wrench[:, w], color=RAW_FORCE_COLOR if same_force
                 else colors[k], lw=0.8, label=f'raw F{suffix}')
         ax.plot(per_run[k]['t'], r.filtered_force_n[:, i], color=FILTERED_FORCE_COLOR,
                 lw=2.0, ls='-' if k == 0 else '--', label=f'filtered F_v{suffix}')
-    lo = min(float(np.min(r.wrench[:, i])) for r in force_runs)
-    hi = max(float(np.max(r.wrench[:, i])) for r in force_runs)
-    if max(abs(lo), abs(hi)) > 10.0:
+    lo = min(float(np.min(r.wrench[:, w])) for r in force_runs)
+    hi = max(float(np.max(r.wrench[:, w])) for r in force_runs)
+    if max(abs(lo), abs(hi)) > 10.0 and not rotation:
         # Mallet blows are 10-100 times the hand force: symlog keeps both readable.
         ax.set_yscale('symlog', linthresh=5.0, linscale=1.0)
         ticks = [v for v in (-1000, -100, -20, -5, -4, -3, -2, -1, 0, 1, 2, 3, 4, 5, 20, 100,
@@ -221,8 +227,8 @@ def plot_run(runs, path, *, labels=None, axis=None):
         ax.yaxis.set_minor_locator(NullLocator())
         ax.set_ylabel(f'force F_{axis} [N]  (symlog: linear within ±5 N)')
     else:
-        ax.set_ylabel(f'force F_{axis} [N]')
-    ax.set_title('(a) operator force', loc='left')
+        ax.set_ylabel(f'{f_name}_{axis} [{f_unit}]')
+    ax.set_title(f'(a) operator {f_name.split()[0]}', loc='left')
     peaks = {}
     for p in per_run if on_chiseling_axis else ():
         for b in p['events'].blows:
@@ -240,15 +246,15 @@ def plot_run(runs, path, *, labels=None, axis=None):
     for k, r in enumerate(runs):
         ax.plot(per_run[k]['t'], r.command_m_s[:, i] * scale, color=colors[k], lw=1.1,
                 label=f'u ({labels[k]})')
-    ax.set_ylabel(f'command u_{axis} [mm/s]')
+    ax.set_ylabel(f'command u_{axis} [{v_unit}]')
     ax.set_title('(b) velocity command to the drive', loc='left')
     ax.legend(loc='upper right', fontsize=9)
 
     # (c) velocity, (e) position: reference dashed, drive solid, per run.
     for key, ref_name, drv_name, unit, title in (
-            ('c', 'reference_velocity_m_s', 'drive_velocity_m_s', 'mm/s',
+            ('c', 'reference_velocity_m_s', 'drive_velocity_m_s', v_unit,
              '(c) velocity: virtual model reference and drive'),
-            ('e', 'reference_position_m', 'drive_position_m', 'mm',
+            ('e', 'reference_position_m', 'drive_position_m', x_unit,
              '(e) position: reference, drive, supported object')):
         ax = panels[key]
         for k, r in enumerate(runs):
@@ -280,9 +286,9 @@ def plot_run(runs, path, *, labels=None, axis=None):
 
     # (d), (f): absolute errors with the run's RMS in the legend.
     for key, ref_name, drv_name, unit, rms_name, title in (
-            ('d', 'reference_velocity_m_s', 'drive_velocity_m_s', 'mm/s', 'velocity_rms_m_s',
+            ('d', 'reference_velocity_m_s', 'drive_velocity_m_s', v_unit, 'velocity_rms_m_s',
              '(d) |v_ref − v_d|'),
-            ('f', 'reference_position_m', 'drive_position_m', 'mm', 'position_rms_m',
+            ('f', 'reference_position_m', 'drive_position_m', x_unit, 'position_rms_m',
              '(f) |x_ref − x_d|')):
         ax = panels[key]
         for k, r in enumerate(runs):

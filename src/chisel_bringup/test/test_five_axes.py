@@ -101,9 +101,9 @@ def test_a_five_axis_bag_reads_back_with_its_joint_names(tmp_path):
     assert seen == {topics.JOINT_STATES, topics.COMMAND}
 
 
-def test_the_axes_must_agree_and_be_three_or_five(tmp_path):
+def test_the_axes_must_agree_and_be_three_or_five():
     from chisel_common.params import ParameterError
     with pytest.raises(ParameterError, match="'axes': must be one of 3, 5, got 4"):
         load_config(CONFIG, axes=4)
     with pytest.raises(ParameterError, match='axes differs between nodes'):
-        load_config(CONFIG, {'drive_sim': {'axes': 5}})
+        load_config(CONFIG, {'drive_sim': {'axes': 3}})   # the file says 5

@@ -134,3 +134,19 @@ def test_sweep_rejects_bad_frequencies(capsys):
     assert '--frequencies' in capsys.readouterr().err
     assert main(['sweep', '--config', str(CONFIG), '--frequencies', '5000']) == 2
     assert 'Nyquist' in capsys.readouterr().err
+
+
+def test_plot_a_rotation_of_a_five_axis_bag(bags, tmp_path):
+    fig = tmp_path / 'phi_y.png'
+    assert main(['plot', str(bags['two_dof']), '-o', str(fig), '--axis', 'phi_y']) == 0
+    assert_figure(fig, 1600, 1400)
+
+
+def test_a_rotation_of_a_three_axis_bag_is_a_one_line_error(tmp_path, capsys):
+    config = load_config(CONFIG, axes=3)
+    scenario = Scenario.from_dict(SHORT)
+    simulate_to_bag(config, scenario.samples(0.001)[:500], tmp_path / 'three')
+    assert main(['plot', str(tmp_path / 'three'), '-o', str(tmp_path / 'f.png'),
+                 '--axis', 'phi_y']) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count('\n') == 0 and 'phi_y' in err and 'x, y, z' in err
