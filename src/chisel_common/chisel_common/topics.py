@@ -18,7 +18,7 @@ WRENCH_COLUMNS = {'x': 0, 'y': 1, 'z': 2, 'phi_y': 4, 'phi_z': 5}
 
 
 def joint_names(num_axes):
-    """The joint names of a graph with ``num_axes`` axes (3: x y z; 5: and phi_y phi_z)."""
+    """Return the joint names of a graph of ``num_axes`` axes (3: x y z; 5: and phi_y phi_z)."""
     if num_axes == 3:
         return AXES
     if num_axes == 5:
@@ -27,7 +27,7 @@ def joint_names(num_axes):
 
 
 def feedforward_joints(names):
-    """The feed-forward message's joints for the axes ``names`` (see FEEDFORWARD_JOINTS)."""
+    """Return the feed-forward message's joints for the axes ``names`` (FEEDFORWARD_JOINTS)."""
     return tuple(names) + tuple(f'{a}_proper' for a in names)
 
 
