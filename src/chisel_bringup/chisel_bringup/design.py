@@ -24,6 +24,12 @@ Computing only (no matplotlib); ``chisel bode`` prints the margins and
   with these closed loops (per point, on the axis it was measured on) against
   the tolerances of docs/design.md, *Acceptance figures* (0.5 dB, 5 degrees).
 
+Every function takes an ``axis``: a translation ``x y z``, or with ``axes: 5``
+a rotation ``phi_y phi_z``, whose blocks have the same form with the rotational
+numbers (:func:`chisel_bringup.sweep.axis_parameters`: inertia and damping of
+``rotation.air.*``, the rotational drive, the rotational leads); asking for a
+rotation with ``axes: 3`` is a ``ValueError``.
+
 Everything is continuous time. The 1 kHz loop adds about one period of lag
 (see ``sweep.measure_velocity_response``), which moves the phase margin by
 ``w_c dt`` (0.23 degrees at 4 rad/s) and makes the gain margin finite at
@@ -36,9 +42,7 @@ import warnings
 import control
 import numpy as np
 
-from chisel_common.topics import AXES
-
-from .sweep import FrequencyResponse
+from .sweep import FrequencyResponse, axis_parameters
 
 __all__ = ['StabilityMargins', 'LoopDesign', 'SweepCheck', 'loop_design',
            'closed_loop_velocity', 'check_sweep', 'sampled_loop', 'robustness', 'Robustness',
@@ -55,7 +59,8 @@ PHASE_TOLERANCE_DEG = 5.0
 
 CLOSED_LOOPS = ('virtual_model', 'conventional', 'two_dof', 'model_following')
 
-#: The laws with a position feedback, and the prefix of their lead's parameters.
+#: The laws with a position feedback, and the prefix of their lead's parameters (keys of
+#: :func:`chisel_bringup.sweep.axis_parameters`, which maps a rotation to ``rotation.*``).
 FEEDBACK_LAWS = {'two_dof': 'phase_lead', 'model_following': 'model_following'}
 
 #: docs/design.md, *The model-following controller*: the drive's time constant and
@@ -103,7 +108,9 @@ class LoopDesign:
     ``v / F`` [(m/s)/N] in air, ``'virtual_model'`` (``s P_V``, what the drive
     should do), ``'conventional'`` (``s G_conv``), ``'two_dof'`` (``s G_2dof``) and
     ``'model_following'`` (``s G_mf``). The ``mf_`` fields are the model-following
-    law's open loop ``P_Dx C_mf``.
+    law's open loop ``P_Dx C_mf``. On a rotation the responses are angular
+    velocity over torque [(rad/s)/(N m)] and ``parameters`` holds the rotational
+    numbers under the translations' keys (:func:`chisel_bringup.sweep.axis_parameters`).
     """
 
     axis: str
@@ -158,27 +165,32 @@ class SweepCheck:
         """Every point inside the tolerances."""
         return bool(np.all(self.within_tolerance))
 
+    def select(self, axes):
+        """The points measured on ``axes`` only, as a :class:`SweepCheck`."""
+        keep = np.array([a in axes for a in self.measured.axes], dtype=bool)
 
-def _axis_index(config, axis):
-    axis = axis or config['virtual_model']['chiseling_axis']
-    if axis not in AXES:
-        raise ValueError(f'axis must be one of {AXES}, got {axis!r}')
-    return axis, AXES.index(axis)
+        def part(r):
+            return FrequencyResponse(r.controller, np.asarray(r.frequencies_rad_s)[keep],
+                                     tuple(a for a, k in zip(r.axes, keep) if k),
+                                     np.asarray(r.response)[keep])
+        return SweepCheck(part(self.measured), part(self.analytic), self.gain_error_db[keep],
+                          self.phase_error_deg[keep], self.gain_tolerance_db,
+                          self.phase_tolerance_deg)
 
 
 def _blocks(config, axis):
     """Build the blocks of one axis as python-control systems with named signals."""
-    axis, i = _axis_index(config, axis)
-    drive, model, adm = config['drive_sim'], config['virtual_model'], config['admittance']
-    tm, km = drive['time_constant_s'][i], drive['gain'][i]
-    w_f = model['low_pass.cutoff_rad_s']
-    m, c = model['air.mass_kg'], model['air.damping_ns_m']
-    k, alpha, t = (adm['phase_lead.gain_per_s'], adm['phase_lead.alpha'],
-                   adm['phase_lead.time_constant_s'])
-    k_mf, alpha_mf, t_mf = (adm['model_following.gain_per_s'], adm['model_following.alpha'],
-                            adm['model_following.time_constant_s'])
-    tm_mf = adm['model_following.drive_time_constant_s'][i]
-    km_mf = adm['model_following.drive_gain'][i]
+    p = axis_parameters(config, axis)
+    axis = p['axis']
+    tm, km = p['drive.time_constant_s'], p['drive.gain']
+    w_f = p['low_pass.cutoff_rad_s']
+    m, c = p['air.mass_kg'], p['air.damping_ns_m']
+    k, alpha, t = (p['phase_lead.gain_per_s'], p['phase_lead.alpha'],
+                   p['phase_lead.time_constant_s'])
+    k_mf, alpha_mf, t_mf = (p['model_following.gain_per_s'], p['model_following.alpha'],
+                            p['model_following.time_constant_s'])
+    tm_mf = p['model_following.drive_time_constant_s']
+    km_mf = p['model_following.drive_gain']
     return axis, {
         # Eq 8: state (x, v), both measured.
         'drive': control.ss([[0.0, 1.0], [0.0, -1.0 / tm]], [[0.0], [km / tm]],
@@ -187,7 +199,8 @@ def _blocks(config, axis):
         # Eq 17.
         'low_pass': control.ss([[-w_f]], [[w_f]], [[1.0]], [[0.0]],
                                inputs='F', outputs='F_v', name='low_pass'),
-        # Eq 12 (air, Table 1 (b)): the proper model on the raw force gives the
+        # Eq 12 (air, Table 1 (b); a rotation: J, c of rotation.air.*): the proper
+        # model on the raw force gives the
         # reference; on F_v it is the conventional command. In air the modified
         # model (Eq 19) is the same system.
         # a_ref = (F - c v_ref)/m too, for the model-following feed-forward.
@@ -214,7 +227,7 @@ def _blocks(config, axis):
                    'model_following.gain_per_s': k_mf, 'model_following.alpha': alpha_mf,
                    'model_following.time_constant_s': t_mf,
                    'model_following.drive_time_constant_s': tm_mf,
-                   'model_following.drive_gain': km_mf},
+                   'model_following.drive_gain': km_mf, 'rotation': p['rotation']},
     }
 
 
@@ -228,12 +241,13 @@ def closed_loop_velocity(config, controller, axis=None):
     controller : {'two_dof', 'conventional', 'model_following', 'virtual_model'}
         ``'virtual_model'`` is the ideal: the reference ``v[P_V(F)]`` itself.
     axis : str, optional
-        Default: the chiseling axis.
+        Default: the chiseling axis; ``phi_y``, ``phi_z`` need ``axes: 5``.
 
     Returns
     -------
     control.StateSpace
-        Input ``F`` [N], output ``v_d`` [m/s] (``v_ref`` for the virtual model).
+        Input ``F`` [N], output ``v_d`` [m/s] (``v_ref`` for the virtual model);
+        on a rotation torque [N m] to angular velocity [rad/s].
     """
     _, b = _blocks(config, axis)
     if controller == 'virtual_model':
@@ -276,7 +290,7 @@ def loop_design(config, axis=None, frequencies_rad_s=None):
     config : dict
         From :func:`chisel_bringup.config.load_config`.
     axis : str, optional
-        Default: the chiseling axis.
+        Default: the chiseling axis; ``phi_y``, ``phi_z`` need ``axes: 5``.
     frequencies_rad_s : array_like, optional
         Default :data:`DEFAULT_DESIGN_FREQUENCIES_RAD_S`.
 
@@ -321,7 +335,8 @@ def sampled_loop(config, controller, axis=None, time_constant_scale=1.0, gain_sc
         From :func:`chisel_bringup.config.load_config`.
     controller : {'two_dof', 'model_following'}
     axis : str, optional
-        Default: the chiseling axis.
+        Default: the chiseling axis; on ``phi_y``, ``phi_z`` (``axes: 5``) the
+        rotational drive and the rotational lead.
     time_constant_scale, gain_scale : float
         The drive's ``T_m`` and ``K_m`` times these (> 0); the controller keeps its own.
     extra_delay_s : float
@@ -339,20 +354,19 @@ def sampled_loop(config, controller, axis=None, time_constant_scale=1.0, gain_sc
                         ('gain_scale', gain_scale)):
         if not (np.isfinite(value) and value > 0.0):
             raise ValueError(f'{name} must be finite and > 0, got {value}')
-    axis, i = _axis_index(config, axis)
+    p = axis_parameters(config, axis)
     dt = config['drive_sim']['control_period_s']
     periods = extra_delay_s / dt
     if not (np.isfinite(periods) and periods >= 0.0 and abs(periods - round(periods)) < 1e-9):
         raise ValueError(f'extra_delay_s must be a whole number (>= 0) of control periods'
                          f' ({dt:g} s), got {extra_delay_s}')
-    tm = config['drive_sim']['time_constant_s'][i] * time_constant_scale
-    km = config['drive_sim']['gain'][i] * gain_scale
+    tm = p['drive.time_constant_s'] * time_constant_scale
+    km = p['drive.gain'] * gain_scale
     drive = control.ss([[0.0, 1.0], [0.0, -1.0 / tm]], [[0.0], [km / tm]], [[1.0, 0.0]], [[0.0]])
     p_dx = control.ss2tf(control.sample_system(drive, dt, 'zoh'))
     prefix = FEEDBACK_LAWS[controller]
-    adm = config['admittance']
-    k, alpha = adm[f'{prefix}.gain_per_s'], adm[f'{prefix}.alpha']
-    a = np.exp(-dt / adm[f'{prefix}.time_constant_s'])
+    k, alpha = p[f'{prefix}.gain_per_s'], p[f'{prefix}.alpha']
+    a = np.exp(-dt / p[f'{prefix}.time_constant_s'])
     lead = control.tf([k * alpha, -k * alpha * a + k * (1.0 - alpha) * (1.0 - a)], [1.0, -a], dt)
     delay = control.tf([1.0], [1.0] + [0.0] * int(round(periods)), dt)
     return p_dx * lead * delay
@@ -394,7 +408,7 @@ def robustness(config, controller, axis=None, perturbations=None):
     Robustness
     """
     grid = dict(PERTURBATIONS, **(perturbations or {}))
-    axis, _ = _axis_index(config, axis)
+    axis = axis_parameters(config, axis)['axis']
     cases = []
     for ts in grid['time_constant_scale']:
         for gs in grid['gain_scale']:

@@ -12,17 +12,22 @@ __all__ = ['register']
 
 DEFAULT_CONFIG = 'config/chisel.yaml'
 
+#: ``--axis`` of bode and sweep: the joints of a five-axis graph (a rotation needs ``axes: 5``).
+DESIGN_AXES = ('x', 'y', 'z', 'phi_y', 'phi_z')
+
 
 def _user_error(message):
     return UserError(message)
 
 
-def _load_config(path):
+def _load_config(path, axes=None):
+    """Load ``path``; with ``axes`` (3 or 5), every node's ``axes`` set to it."""
     from chisel_common.params import ParameterError
 
-    from .config import load_config
+    from .config import NODE_PARAMETERS, load_config
+    overrides = None if axes is None else {node: {'axes': axes} for node in NODE_PARAMETERS}
     try:
-        return load_config(path)
+        return load_config(path, overrides)
     except (ParameterError, OSError) as exc:
         raise _user_error(str(exc)) from None
 
@@ -72,20 +77,24 @@ def cmd_bode(args):
     """Margins and crossovers of the open loops; the Fig 11 figure with -o."""
     from .design import loop_design
 
-    config = _load_config(args.config)
+    config = _load_config(args.config, args.axes)
     try:
         design = loop_design(config, axis=args.axis)
     except ValueError as exc:
         raise _user_error(str(exc)) from None
-    adm = config['admittance']
+    p = design.parameters
+    if p['rotation']:
+        print(f'axis {design.axis} (rotation): J = {p["air.mass_kg"]:g} kg m^2,'
+              f' c = {p["air.damping_ns_m"]:g} N m s/rad,'
+              f' T_m = {p["drive.time_constant_s"] * 1e3:g} ms, K_m = {p["drive.gain"]:g}')
     print(f'axis {design.axis}: P_Dx = K_m/(s (T_m s + 1)), C = k (1 + alpha T s)/(1 + T s),'
-          f' k = {adm["phase_lead.gain_per_s"]:g} 1/s, alpha = {adm["phase_lead.alpha"]:g},'
-          f' T = {adm["phase_lead.time_constant_s"]:g} s')
+          f' k = {p["phase_lead.gain_per_s"]:g} 1/s, alpha = {p["phase_lead.alpha"]:g},'
+          f' T = {p["phase_lead.time_constant_s"]:g} s')
     print(_format_margins('P_Dx C (with phase lead)', design.margins))
     print(_format_margins('P_Dx k (gain only)', design.margins_gain_only))
-    print(f'model following: C_mf with k = {adm["model_following.gain_per_s"]:g} 1/s,'
-          f' alpha = {adm["model_following.alpha"]:g},'
-          f' T = {adm["model_following.time_constant_s"]:g} s')
+    print(f'model following: C_mf with k = {p["model_following.gain_per_s"]:g} 1/s,'
+          f' alpha = {p["model_following.alpha"]:g},'
+          f' T = {p["model_following.time_constant_s"]:g} s')
     print(_format_margins('P_Dx C_mf', design.mf_margins))
     from .design import FEEDBACK_LAWS, robustness
     dt = config['drive_sim']['control_period_s']
@@ -126,23 +135,36 @@ def cmd_sweep(args):
     from .design import check_sweep, loop_design
     from .sweep import DEFAULT_FREQUENCIES_RAD_S, measure_velocity_response
 
+    from chisel_common.topics import ROTATION_AXES
+
     out = _output(args.output) if args.output else None
-    config = _load_config(args.config)
+    config = _load_config(args.config, args.axes)
     dt = config['drive_sim']['control_period_s']
     w = _frequencies(args.frequencies or DEFAULT_FREQUENCIES_RAD_S, dt)
     if not (math.isfinite(args.settle_s) and args.settle_s >= 0.0):
         raise _user_error(f'--settle-s must be >= 0, got {args.settle_s:g}')
     controllers = expand_controllers(args.controller)
+    axes = None if args.axis is None else (args.axis,)
+    try:
+        # A rotation with axes: 3 is refused here, before any simulating.
+        loop_design(config, axis=args.axis, frequencies_rad_s=w)
+    except ValueError as exc:
+        raise _user_error(str(exc)) from None
     checks = []
-    print(f"{'controller':<14}{'w rad/s':>9}{'axis':>5}{'gain dB':>10}{'analytic':>10}"
+    print(f"{'controller':<14}{'w rad/s':>9}{'axis':>6}{'gain dB':>10}{'analytic':>10}"
           f"{'diff':>8}{'phase deg':>11}{'analytic':>10}{'diff':>8}  ok")
     for controller in controllers:
-        measured = measure_velocity_response(config, controller, w, settle_s=args.settle_s)
+        measured = measure_velocity_response(config, controller, w, settle_s=args.settle_s,
+                                             axes=axes)
         chk = check_sweep(config, measured)
         checks.append(chk)
         ok = chk.within_tolerance
-        for j in np.argsort(w, kind='stable'):
-            print(f'{controller:<14}{w[j]:>9.3g}{measured.axes[j]:>5}'
+        # Translations first, then rotations (units differ), each by frequency.
+        rows = np.lexsort((measured.frequencies_rad_s,
+                           [a in ROTATION_AXES for a in measured.axes]))
+        for j in rows:
+            wj = measured.frequencies_rad_s[j]
+            print(f'{controller:<14}{wj:>9.3g}{measured.axes[j]:>6}'
                   f'{measured.gain_db[j]:>10.3f}{chk.analytic.gain_db[j]:>10.3f}'
                   f'{chk.gain_error_db[j]:>8.3f}{measured.phase_deg[j]:>11.2f}'
                   f'{chk.analytic.phase_deg[j]:>10.2f}{chk.phase_error_deg[j]:>8.2f}'
@@ -155,8 +177,21 @@ def cmd_sweep(args):
     if out is not None:
         from .plot import plot_sweep
         span = np.logspace(np.log10(w.min() / 3.0), np.log10(w.max() * 3.0), 300)
-        design = loop_design(config, frequencies_rad_s=span)
-        print(f'chisel sweep: -> {plot_sweep(checks, design, out)}')
+        measured_axes = {a for c in checks for a in c.measured.axes}
+        rotations = [a for a in ROTATION_AXES if a in measured_axes]
+        if args.axis is not None or not rotations:
+            design = loop_design(config, axis=args.axis, frequencies_rad_s=span)
+            print(f'chisel sweep: -> {plot_sweep(checks, design, out)}')
+        else:
+            # Translations and rotations differ by orders of magnitude (and units):
+            # one figure each, against the chiseling axis and the first rotation.
+            design = loop_design(config, frequencies_rad_s=span)
+            parts = [c.select(set(measured_axes) - set(ROTATION_AXES)) for c in checks]
+            print(f'chisel sweep: -> {plot_sweep(parts, design, out)}')
+            design = loop_design(config, axis=rotations[0], frequencies_rad_s=span)
+            parts = [c.select(rotations) for c in checks]
+            rot_out = out.with_name(f'{out.stem}_rotation{out.suffix}')
+            print(f'chisel sweep: -> {plot_sweep(parts, design, rot_out)}')
     if args.check and failed:
         import sys
         print(f'chisel sweep: check failed: {failed} point(s) outside {tol}', file=sys.stderr)
@@ -179,8 +214,11 @@ def register(sub):
     p = sub.add_parser('bode', help='open-loop margins and crossovers (Fig 11), closed loops')
     p.add_argument('--config', default=DEFAULT_CONFIG,
                    help='ROS 2 parameter file (default: %(default)s)')
-    p.add_argument('--axis', choices=('x', 'y', 'z'), default=None,
-                   help='axis (default: the chiseling axis of the config)')
+    p.add_argument('--axis', choices=DESIGN_AXES, default=None,
+                   help='axis (default: the chiseling axis of the config; phi_y, phi_z need'
+                   ' axes 5)')
+    p.add_argument('--axes', type=int, choices=(3, 5), default=None,
+                   help="the graph's axes (default: the config file's value)")
     p.add_argument('-o', '--output', default=None, metavar='FIG.png',
                    help='also draw the Bode diagrams to this PNG')
     p.set_defaults(func=cmd_bode)
@@ -189,6 +227,14 @@ def register(sub):
     p.add_argument('--config', default=DEFAULT_CONFIG,
                    help='ROS 2 parameter file (default: %(default)s)')
     p.add_argument('--controller', choices=CONTROLLER_CHOICES, default='all')
+    p.add_argument('--axis', choices=DESIGN_AXES, default=None,
+                   help='measure every frequency on this axis only (default: every joint of'
+                   ' the config, translations and rotations each sharing the frequencies;'
+                   ' phi_y, phi_z need axes 5)')
+    p.add_argument('--axes', type=int, choices=(3, 5), default=None,
+                   help="the graph's axes (default: the config file's value; with 5 the sweep"
+                   ' also measures the rotations, and -o FIG.png draws them to'
+                   ' FIG_rotation.png)')
     p.add_argument('--frequencies', type=float, nargs='+', default=None, metavar='W',
                    help='frequencies [rad/s] (default: 0.1 0.2 0.5 1 2 5 10 20 30, about 25 s;'
                    ' the lowest sets the run length)')

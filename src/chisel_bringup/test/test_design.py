@@ -199,3 +199,178 @@ def test_bad_arguments(config):
         loop_design(config, axis='w')
     with pytest.raises(ValueError, match='controller'):
         closed_loop_velocity(config, 'pid')
+
+
+# Five axes: the rotational loop (axes: 5). Rotational numbers made different from
+# every translational one, so a design that took a translational number would fail.
+FIVE = ('force_sensor', 'virtual_model', 'admittance', 'drive_sim')
+ROTATION_OVERRIDES = {
+    'drive_sim': {'rotation.time_constant_s': (0.008, 0.012), 'rotation.gain': (0.9, 1.1)},
+    'virtual_model': {'rotation.air.inertia_kg_m2': 0.04, 'rotation.air.damping_nms_rad': 0.6},
+    'admittance': {'rotation.phase_lead.gain_per_s': 5.0, 'rotation.phase_lead.alpha': 1.8,
+                   'rotation.phase_lead.time_constant_s': 0.3,
+                   'rotation.model_following.gain_per_s': 20.0,
+                   'rotation.model_following.drive_time_constant_s': (0.008, 0.012),
+                   'rotation.model_following.drive_gain': (0.9, 1.1)},
+}
+
+
+@pytest.fixture(scope='module')
+def config5():
+    return load_config(CONFIG, {n: {'axes': 5} for n in FIVE})
+
+
+@pytest.fixture(scope='module')
+def config5_distinct():
+    overrides = {n: dict({'axes': 5}, **ROTATION_OVERRIDES.get(n, {})) for n in FIVE}
+    return load_config(CONFIG, overrides)
+
+
+def _rotation(config, axis):
+    """The rotational numbers of ``axis``, read from the config by hand."""
+    j = ('phi_y', 'phi_z').index(axis)
+    drive, model, adm = config['drive_sim'], config['virtual_model'], config['admittance']
+    return {'tm': drive['rotation.time_constant_s'][j], 'km': drive['rotation.gain'][j],
+            'J': model['rotation.air.inertia_kg_m2'], 'c': model['rotation.air.damping_nms_rad'],
+            'w_f': model['low_pass.cutoff_rad_s'],
+            'lead': (adm['rotation.phase_lead.gain_per_s'], adm['rotation.phase_lead.alpha'],
+                     adm['rotation.phase_lead.time_constant_s']),
+            # The model-following lead: rotational gain, the translations' alpha and T.
+            'mf_lead': (adm['rotation.model_following.gain_per_s'],
+                        adm['model_following.alpha'], adm['model_following.time_constant_s']),
+            'tm_mf': adm['rotation.model_following.drive_time_constant_s'][j],
+            'km_mf': adm['rotation.model_following.drive_gain'][j]}
+
+
+def _rotational_velocity_response(r, controller, w):
+    """Torque -> angular velocity in air, from Eq 8, 9, 17, 18 and Fig 2/12 by hand.
+
+    Eq 8 with the rotational drive: J_D(s) = K_m / (T_m s + 1) on the rate command.
+    Eq 9 in air: J phi'' + c phi' = tau, so the reference rate is tau / (J s + c).
+    Conventional: u = L_F(tau) / (J s + c).
+    2 DOF: u = L_F(tau)/(J s + c) + C (tau / (s (J s + c)) - phi_d), phi_d = J_D u / s.
+    Model following: u = (1 + T_m' s)/K_m' tau/(J s + c) + C_mf (...), same error.
+    """
+    s = 1j * np.asarray(w, dtype=float)
+    drive = r['km'] / (r['tm'] * s + 1.0)
+    ref_rate = 1.0 / (r['J'] * s + r['c'])
+    low_pass = r['w_f'] / (s + r['w_f'])
+
+    def lead(k, alpha, t):
+        return k * (1.0 + alpha * t * s) / (1.0 + t * s)
+
+    if controller == 'conventional':
+        return drive * low_pass * ref_rate
+    if controller == 'two_dof':
+        ff, c = low_pass * ref_rate, lead(*r['lead'])
+    else:
+        ff, c = (1.0 + r['tm_mf'] * s) / r['km_mf'] * ref_rate, lead(*r['mf_lead'])
+    # phi_d' = drive (ff + c (ref_rate/s - phi_d'/s)) solved for phi_d'.
+    return drive * (ff + c * ref_rate / s) / (1.0 + drive * c / s)
+
+
+@pytest.mark.parametrize('axis', ['phi_y', 'phi_z'])
+@pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
+def test_rotational_closed_loops_are_the_hand_derived_ones(config5_distinct, controller, axis):
+    w = np.logspace(-2, 3, 301)
+    expected = _rotational_velocity_response(_rotation(config5_distinct, axis), controller, w)
+    d = loop_design(config5_distinct, axis=axis, frequencies_rad_s=w)
+    np.testing.assert_allclose(d.velocity_responses[controller].response, expected, rtol=1e-9)
+    np.testing.assert_allclose(
+        analytic_velocity_response(config5_distinct, controller, w, axis), expected, rtol=1e-9)
+    # The ideal: 1/(J s + c) with the rotation's inertia and damping.
+    r = _rotation(config5_distinct, axis)
+    np.testing.assert_allclose(d.velocity_responses['virtual_model'].response,
+                               1.0 / (r['J'] * 1j * w + r['c']), rtol=1e-9)
+
+
+def test_rotational_design_is_not_the_translational_one(config5):
+    # With the shipped numbers: the rotation's 1/c = 2 (rad/s)/(N m) against the
+    # translations' 1/c = 0.05 (m/s)/N at low frequency (32 dB apart), and the
+    # rotational drive's T_m = 5 ms, not y's 4.91 ms.
+    r = _rotation(config5, 'phi_y')
+    assert (r['J'], r['c'], r['tm']) == (0.05, 0.5, 0.005)
+    w = np.array([0.01])
+    d = loop_design(config5, axis='phi_y', frequencies_rad_s=w)
+    for name in ('conventional', 'two_dof', 'model_following'):
+        assert abs(d.velocity_responses[name].response[0]) == pytest.approx(1.0 / 0.5, rel=1e-3)
+    assert d.parameters['drive.time_constant_s'] == 0.005 and d.parameters['rotation']
+    assert loop_design(config5, axis='y').parameters['drive.time_constant_s'] == 0.00491
+
+
+@pytest.mark.parametrize('axis', ['phi_y', 'phi_z'])
+def test_rotational_margins_against_the_closed_form(config5_distinct, axis):
+    r = _rotation(config5_distinct, axis)
+    d = loop_design(config5_distinct, axis=axis)
+    for margins, lead in ((d.margins, r['lead']), (d.mf_margins, r['mf_lead'])):
+        wc, phase = _lead_loop(r['tm'], r['km'], *lead)
+        assert margins.gain_crossover_rad_s == pytest.approx(wc, rel=1e-6)
+        assert margins.phase_margin_deg == pytest.approx(180.0 + phase, abs=1e-5)
+
+
+@pytest.mark.parametrize('controller', ['two_dof', 'model_following'])
+def test_rotational_sampled_loop_is_the_zoh_of_the_rotational_drive(config5_distinct,
+                                                                    controller):
+    dt = config5_distinct['drive_sim']['control_period_s']
+    r = _rotation(config5_distinct, 'phi_z')
+    k, alpha, t = r['lead' if controller == 'two_dof' else 'mf_lead']
+    loop = sampled_loop(config5_distinct, controller, 'phi_z', time_constant_scale=0.7,
+                        gain_scale=1.2, extra_delay_s=dt)
+    tm, km = 0.7 * r['tm'], 1.2 * r['km']
+    w = np.logspace(-1, np.log10(np.pi / dt) - 0.01, 200)
+    z = np.exp(1j * w * dt)
+    a = np.exp(-dt / tm)
+    p_dx = (km * (dt - tm * (1 - a)) + tm * (1 - a) * km * (1 - a) / (z - a)) / (z - 1)
+    b = np.exp(-dt / t)
+    lead = k * alpha + k * (1 - alpha) * (1 - b) / (z - b)
+    # ss2tf of the ZOH rounds to about 1e-8 near z = 1 with these numbers.
+    np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), p_dx * lead / z, rtol=1e-7)
+
+
+@pytest.mark.parametrize('axis', ['phi_y', 'phi_z'])
+def test_margins_of_the_rotational_loops_and_their_robustness(config5, axis):
+    # docs/design.md: PM >= 45 deg and GM >= 10 dB on the nominal 1 kHz loop; stable
+    # with the rotational drive's T_m +-30 %, K_m +-20 % and up to 2 ms of extra delay.
+    for controller in ('two_dof', 'model_following'):
+        r = robustness(config5, controller, axis)
+        assert r.axis == axis
+        assert r.nominal.phase_margin_deg >= 45.0 and r.nominal.gain_margin_db >= 10.0
+        assert r.stable and len(r.cases) == 27
+        worst = r.worst('gain_margin_db')
+        assert worst['margins'].gain_margin_db > 0.0
+        assert (worst['time_constant_scale'], worst['gain_scale'], worst['extra_delay_s']) \
+            == (1.3, 1.2, 0.002)
+    # The grid can find an unstable rotational loop (so it reads the rotational gain).
+    hot = {n: dict(p) for n, p in config5.items()}
+    hot['admittance']['rotation.model_following.gain_per_s'] = 900.0
+    assert not robustness(hot, 'model_following', axis).stable
+    assert robustness(hot, 'model_following', 'y').stable
+
+
+def test_check_sweep_compares_rotational_points_on_their_own_axis(config5):
+    w = np.array([1.0, 1.0, 10.0])
+    axes = ('y', 'phi_y', 'phi_z')
+    exact = np.array([analytic_velocity_response(config5, 'two_dof', [wi], a)[0]
+                      for wi, a in zip(w, axes)])
+    chk = check_sweep(config5, FrequencyResponse('two_dof', w, axes, exact))
+    assert chk.passed
+    rot = chk.select(('phi_y', 'phi_z'))
+    assert rot.measured.axes == ('phi_y', 'phi_z') and rot.passed
+    np.testing.assert_array_equal(rot.measured.frequencies_rad_s, [1.0, 10.0])
+    # A translational response on phi_y is 32 dB off: the check sees it.
+    wrong = exact.copy()
+    wrong[1] = exact[0]
+    assert check_sweep(config5, FrequencyResponse('two_dof', w, axes, wrong)) \
+        .within_tolerance.tolist() == [True, False, True]
+
+
+def test_a_rotation_needs_five_axes(config):
+    for call in (lambda: loop_design(config, axis='phi_y'),
+                 lambda: closed_loop_velocity(config, 'two_dof', 'phi_z'),
+                 lambda: sampled_loop(config, 'two_dof', 'phi_y'),
+                 lambda: robustness(config, 'model_following', 'phi_y'),
+                 lambda: analytic_velocity_response(config, 'two_dof', [1.0], 'phi_y')):
+        with pytest.raises(ValueError, match=r'axis phi_. is a rotation: it needs axes: 5') \
+                as exc:
+            call()
+        assert '\n' not in str(exc.value)
