@@ -22,9 +22,12 @@ from chisel_common.topics import AXES, ROTATION_AXES, WRENCH_COLUMNS, joint_name
 from .simulator import Simulation
 
 __all__ = ['FrequencyResponse', 'analytic_velocity_response', 'measure_velocity_response',
-           'axis_parameters', 'DEFAULT_FREQUENCIES_RAD_S']
+           'axis_parameters', 'DEFAULT_FREQUENCIES_RAD_S', 'ROTATION_AMPLITUDE_NM']
 
 DEFAULT_FREQUENCIES_RAD_S = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0)
+
+#: Torque amplitude of a rotation's sweep [N m] (see :func:`measure_velocity_response`).
+ROTATION_AMPLITUDE_NM = 0.005
 
 
 @dataclass(frozen=True)
@@ -153,7 +156,7 @@ def analytic_velocity_response(config, controller, frequencies_rad_s, axis='y'):
 
 def measure_velocity_response(config, controller, frequencies_rad_s=DEFAULT_FREQUENCIES_RAD_S,
                               amplitude_n=0.01, settle_s=5.0, periods=1, axes=None,
-                              amplitude_nm=0.005):
+                              amplitude_nm=ROTATION_AMPLITUDE_NM):
     """Measure ``v_d / F`` of the simulated loop, one frequency per axis and run.
 
     The translations among ``axes`` share the frequencies out, one each per

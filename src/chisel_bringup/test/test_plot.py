@@ -129,6 +129,52 @@ def test_sweep_check_fails_when_the_analytic_model_is_wrong(monkeypatch, capsys)
     assert 'check failed: 1 point(s)' in captured.err
 
 
+def test_bode_on_a_rotation_takes_the_rotational_numbers(capsys):
+    assert main(['bode', '--config', str(CONFIG), '--axes', '5', '--axis', 'phi_y']) == 0
+    out = capsys.readouterr().out
+    # rotation.air.* and the rotational drive (T_m 5 ms, not y's 4.91 ms):
+    # P_Dx C crosses at 4.0722 rad/s with 97.32 deg (y: 97.34 deg).
+    assert 'axis phi_y (rotation): J = 0.05 kg m^2, c = 0.5 N m s/rad, T_m = 5 ms' in out
+    assert 'phase margin   97.32 deg' in out and 'phase margin   97.34 deg' not in out
+    for law in ('two_dof', 'model_following'):
+        assert f'{law}: stable in all 27 cases' in out
+
+
+def test_a_rotation_with_three_axes_is_a_one_line_error(capsys):
+    for argv in (['bode', '--axis', 'phi_y'], ['sweep', '--axis', 'phi_z', '--frequencies', '30'],
+                 ['bode', '--axes', '3', '--axis', 'phi_z']):
+        assert main(argv[:1] + ['--config', str(CONFIG)] + argv[1:]) == 2
+        captured = capsys.readouterr()
+        assert captured.out == ''
+        assert captured.err.count('\n') == 1 and 'needs axes: 5' in captured.err
+
+
+def test_five_axis_sweep_check_covers_the_rotations(tmp_path, capsys):
+    fig = tmp_path / 'sweep.png'
+    assert main(['sweep', '--config', str(CONFIG), '--axes', '5', '--frequencies', '10', '20',
+                 '30', '--settle-s', '1.0', '--check', '-o', str(fig)]) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines()
+            if line.startswith(('conventional', 'two_dof', 'model_following'))]
+    assert len(rows) == 18 and all(r[-1] == 'yes' for r in rows)
+    for controller in ('conventional', 'two_dof', 'model_following'):
+        axes = [r[2] for r in rows if r[0] == controller]
+        assert axes == ['x', 'y', 'z', 'phi_y', 'phi_z', 'phi_y']
+    assert '18 of 18 points within 0.5 dB / 5 deg' in out
+    assert_figure(fig, 1600, 1000)
+    assert_figure(tmp_path / 'sweep_rotation.png', 1600, 1000)
+
+
+def test_sweep_on_one_rotation(capsys):
+    assert main(['sweep', '--config', str(CONFIG), '--axes', '5', '--axis', 'phi_z',
+                 '--controller', 'model_following', '--frequencies', '20', '30',
+                 '--settle-s', '1.0', '--check']) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()
+            if line.startswith('model_following')]
+    assert [(r[1], r[2], r[-1]) for r in rows] == [
+        ('20', 'phi_z', 'yes'), ('30', 'phi_z', 'yes')]
+
+
 def test_sweep_rejects_bad_frequencies(capsys):
     assert main(['sweep', '--config', str(CONFIG), '--frequencies', '-1']) == 2
     assert '--frequencies' in capsys.readouterr().err
