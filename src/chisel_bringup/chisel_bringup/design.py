@@ -166,7 +166,7 @@ class SweepCheck:
         return bool(np.all(self.within_tolerance))
 
     def select(self, axes):
-        """The points measured on ``axes`` only, as a :class:`SweepCheck`."""
+        """Return the points measured on ``axes`` only, as a :class:`SweepCheck`."""
         keep = np.array([a in axes for a in self.measured.axes], dtype=bool)
 
         def part(r):

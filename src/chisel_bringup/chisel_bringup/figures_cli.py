@@ -8,14 +8,15 @@ import math
 
 from chisel_common.topics import joint_names
 
-from .cli_common import CONTROLLER_CHOICES, UserError, expand_controllers
+from .cli_common import CONTROLLER_CHOICES, UserError, add_axes_argument, expand_controllers
 
 __all__ = ['register']
 
 DEFAULT_CONFIG = 'config/chisel.yaml'
 
-#: ``--axis`` of bode and sweep: the joints of a five-axis graph (a rotation needs ``axes: 5``).
-DESIGN_AXES = ('x', 'y', 'z', 'phi_y', 'phi_z')
+#: ``--axis`` of plot, bode and sweep: the joints of a five-axis graph (a rotation
+#: needs ``axes: 5``).
+DESIGN_AXES = joint_names(5)
 
 
 def _user_error(message):
@@ -26,10 +27,9 @@ def _load_config(path, axes=None):
     """Load ``path``; with ``axes`` (3 or 5), every node's ``axes`` set to it."""
     from chisel_common.params import ParameterError
 
-    from .config import NODE_PARAMETERS, load_config
-    overrides = None if axes is None else {node: {'axes': axes} for node in NODE_PARAMETERS}
+    from .config import load_config
     try:
-        return load_config(path, overrides)
+        return load_config(path, axes=axes)
     except (ParameterError, OSError) as exc:
         raise _user_error(str(exc)) from None
 
@@ -207,7 +207,7 @@ def register(sub):
     p.add_argument('bags', nargs='+', metavar='BAG',
                    help='one bag, or two (e.g. conventional then two_dof) to overlay')
     p.add_argument('-o', '--output', required=True, metavar='FIG.png', help='PNG to write')
-    p.add_argument('--axis', choices=joint_names(5), default=None,
+    p.add_argument('--axis', choices=DESIGN_AXES, default=None,
                    help='axis to draw (default: the chiseling axis recorded in the bag)')
     p.add_argument('--labels', nargs='+', default=None, metavar='NAME',
                    help='legend names of the bags (default: their controllers)')
@@ -219,8 +219,7 @@ def register(sub):
     p.add_argument('--axis', choices=DESIGN_AXES, default=None,
                    help='axis (default: the chiseling axis of the config; phi_y, phi_z need'
                    ' axes 5)')
-    p.add_argument('--axes', type=int, choices=(3, 5), default=None,
-                   help="the graph's axes (default: the config file's value)")
+    add_axes_argument(p)
     p.add_argument('-o', '--output', default=None, metavar='FIG.png',
                    help='also draw the Bode diagrams to this PNG')
     p.set_defaults(func=cmd_bode)
@@ -233,10 +232,7 @@ def register(sub):
                    help='measure every frequency on this axis only (default: every joint of'
                    ' the config, translations and rotations each sharing the frequencies;'
                    ' phi_y, phi_z need axes 5)')
-    p.add_argument('--axes', type=int, choices=(3, 5), default=None,
-                   help="the graph's axes (default: the config file's value; with 5 the sweep"
-                   ' also measures the rotations, and -o FIG.png draws them to'
-                   ' FIG_rotation.png)')
+    add_axes_argument(p)   # with 5 the sweep also measures the rotations (-o: FIG_rotation.png)
     p.add_argument('--frequencies', type=float, nargs='+', default=None, metavar='W',
                    help='frequencies [rad/s] (default: 0.1 0.2 0.5 1 2 5 10 20 30, about 25 s;'
                    ' the lowest sets the run length)')

@@ -413,10 +413,11 @@ def plot_bode(design, path):
         resp = design.velocity_responses[name].response
         g_cl.semilogx(w, 20 * np.log10(np.abs(resp)), color=color, ls=ls, lw=2, label=label)
         p_cl.semilogx(w, _phase_deg(resp), color=color, ls=ls, lw=2, label=label)
-    g_cl.set_ylabel('gain |v/F| [dB re 1 (m/s)/N]')
+    words = _loop_words(design.axis)
+    g_cl.set_ylabel(f"gain |v/{words['input']}| [dB re 1 {words['ratio']}]")
     p_cl.set_ylabel('phase [deg]')
     p_cl.set_xlabel('frequency ω [rad/s]')
-    g_cl.set_title('Closed loop in air: force → drive velocity', loc='left')
+    g_cl.set_title(f"Closed loop in air: {words['name']} → drive velocity", loc='left')
     g_cl.legend(loc='lower left', fontsize=10)
     for ax in (g_ol, p_ol, g_cl, p_cl):
         _log_frequency_axis(ax)
@@ -431,8 +432,18 @@ def plot_bode(design, path):
         f" K_m = {p['drive.gain']:g}; C: k = {p['phase_lead.gain_per_s']:g} 1/s,"
         f" α = {p['phase_lead.alpha']:g}, T = {p['phase_lead.time_constant_s']:g} s;"
         f" L_F: ω_f = {p['low_pass.cutoff_rad_s']:g} rad/s;"
-        f" air: m = {p['air.mass_kg']:g} kg, c = {p['air.damping_ns_m']:g} N·s/m", fontsize=14)
+        f" air: {words['mass']} = {p['air.mass_kg']:g} {words['mass_unit']},"
+        f" c = {p['air.damping_ns_m']:g} {words['damping_unit']}", fontsize=14)
     return _save(fig, path)
+
+
+def _loop_words(axis):
+    """Names and units of an axis' closed loop in air: force or torque, mass or inertia."""
+    if axis in ROTATION_AXES:
+        return {'input': 'τ', 'name': 'torque', 'ratio': '(rad/s)/(N·m)', 'mass': 'J',
+                'mass_unit': 'kg·m²', 'damping_unit': 'N·m·s/rad'}
+    return {'input': 'F', 'name': 'force', 'ratio': '(m/s)/N', 'mass': 'm', 'mass_unit': 'kg',
+            'damping_unit': 'N·s/m'}
 
 
 def _as_list(x):
@@ -495,9 +506,10 @@ def plot_sweep(measured, analytic, path):
                       mfc='white', mec=c, mew=2, label=f'{name}: measured (simulated loop)')
         p_ax.semilogx(resp.frequencies_rad_s, ph, ls='none', marker='o', ms=8, mfc='white',
                       mec=c, mew=2)
-    g_ax.set_ylabel('gain |v_d/F| [dB re 1 (m/s)/N]')
+    words = _loop_words(analytic.axis)
+    g_ax.set_ylabel(f"gain |v_d/{words['input']}| [dB re 1 {words['ratio']}]")
     p_ax.set_ylabel('phase [deg]')
-    g_ax.set_title('Closed loop in air, force → drive velocity', loc='left')
+    g_ax.set_title(f"Closed loop in air, {words['name']} → drive velocity", loc='left')
     p_ax.set_title('phase', loc='left')
     g_ax.legend(loc='lower left', fontsize=9)
     axes = [g_ax, p_ax]

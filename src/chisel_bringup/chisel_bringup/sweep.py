@@ -51,7 +51,7 @@ class FrequencyResponse:
 
 
 def axis_parameters(config, axis=None):
-    """The block parameters of one axis, translation or rotation, in SI units.
+    """Return the block parameters of one axis, translation or rotation, in SI units.
 
     Parameters
     ----------

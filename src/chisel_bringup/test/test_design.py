@@ -13,7 +13,8 @@ from conftest import CONFIG
 
 @pytest.fixture(scope='module')
 def config():
-    return load_config(CONFIG)
+    # The paper's three translations (the file's default is five axes).
+    return load_config(CONFIG, axes=3)
 
 
 @pytest.fixture(scope='module')
@@ -169,21 +170,27 @@ def test_sampled_loop_is_the_zoh_of_the_drive_times_the_discrete_lead(config, co
     np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), expected, rtol=1e-8)
 
 
-def test_margins_of_the_sampled_loops_and_their_robustness(config):
+def _assert_margins_and_robustness(config, axis, gain_key):
     # docs/design.md: PM >= 45 deg and GM >= 10 dB on the nominal 1 kHz loop; stable
-    # with T_m +-30 %, K_m +-20 % and up to 2 ms of extra delay.
+    # with the axis' drive T_m +-30 %, K_m +-20 % and up to 2 ms of extra delay.
     for controller in ('two_dof', 'model_following'):
-        r = robustness(config, controller)
+        r = robustness(config, controller, axis)
         assert r.nominal.phase_margin_deg >= 45.0 and r.nominal.gain_margin_db >= 10.0
         assert r.stable and len(r.cases) == 27
         worst = r.worst('gain_margin_db')
         assert worst['margins'].gain_margin_db > 0.0
         assert (worst['time_constant_scale'], worst['gain_scale'], worst['extra_delay_s']) \
             == (1.3, 1.2, 0.002)
-    # The grid can find an unstable loop: 30 times the gain goes unstable with 2 ms more.
+    # The grid can find an unstable loop: 30 times the gain goes unstable with 2 ms
+    # more (so it reads this axis' gain).
     hot = {n: dict(p) for n, p in config.items()}
-    hot['admittance']['model_following.gain_per_s'] = 900.0
-    assert not robustness(hot, 'model_following').stable
+    hot['admittance'][gain_key] = 900.0
+    assert not robustness(hot, 'model_following', axis).stable
+    return hot
+
+
+def test_margins_of_the_sampled_loops_and_their_robustness(config):
+    _assert_margins_and_robustness(config, None, 'model_following.gain_per_s')
 
 
 def test_bad_arguments(config):
@@ -203,7 +210,6 @@ def test_bad_arguments(config):
 
 # Five axes: the rotational loop (axes: 5). Rotational numbers made different from
 # every translational one, so a design that took a translational number would fail.
-FIVE = ('force_sensor', 'virtual_model', 'admittance', 'drive_sim')
 ROTATION_OVERRIDES = {
     'drive_sim': {'rotation.time_constant_s': (0.008, 0.012), 'rotation.gain': (0.9, 1.1)},
     'virtual_model': {'rotation.air.inertia_kg_m2': 0.04, 'rotation.air.damping_nms_rad': 0.6},
@@ -217,13 +223,12 @@ ROTATION_OVERRIDES = {
 
 @pytest.fixture(scope='module')
 def config5():
-    return load_config(CONFIG, {n: {'axes': 5} for n in FIVE})
+    return load_config(CONFIG, axes=5)
 
 
 @pytest.fixture(scope='module')
 def config5_distinct():
-    overrides = {n: dict({'axes': 5}, **ROTATION_OVERRIDES.get(n, {})) for n in FIVE}
-    return load_config(CONFIG, overrides)
+    return load_config(CONFIG, ROTATION_OVERRIDES, axes=5)
 
 
 def _rotation(config, axis):
@@ -329,21 +334,8 @@ def test_rotational_sampled_loop_is_the_zoh_of_the_rotational_drive(config5_dist
 
 @pytest.mark.parametrize('axis', ['phi_y', 'phi_z'])
 def test_margins_of_the_rotational_loops_and_their_robustness(config5, axis):
-    # docs/design.md: PM >= 45 deg and GM >= 10 dB on the nominal 1 kHz loop; stable
-    # with the rotational drive's T_m +-30 %, K_m +-20 % and up to 2 ms of extra delay.
-    for controller in ('two_dof', 'model_following'):
-        r = robustness(config5, controller, axis)
-        assert r.axis == axis
-        assert r.nominal.phase_margin_deg >= 45.0 and r.nominal.gain_margin_db >= 10.0
-        assert r.stable and len(r.cases) == 27
-        worst = r.worst('gain_margin_db')
-        assert worst['margins'].gain_margin_db > 0.0
-        assert (worst['time_constant_scale'], worst['gain_scale'], worst['extra_delay_s']) \
-            == (1.3, 1.2, 0.002)
-    # The grid can find an unstable rotational loop (so it reads the rotational gain).
-    hot = {n: dict(p) for n, p in config5.items()}
-    hot['admittance']['rotation.model_following.gain_per_s'] = 900.0
-    assert not robustness(hot, 'model_following', axis).stable
+    assert robustness(config5, 'two_dof', axis).axis == axis
+    hot = _assert_margins_and_robustness(config5, axis, 'rotation.model_following.gain_per_s')
     assert robustness(hot, 'model_following', 'y').stable
 
 

@@ -98,8 +98,8 @@ def test_bode_prints_margins_and_draws(tmp_path, capsys):
 
 def test_sweep_table_check_and_figure(tmp_path, capsys):
     fig = tmp_path / 'sweep.png'
-    assert main(['sweep', '--config', str(CONFIG), '--frequencies', '10', '20', '30',
-                 '--settle-s', '1.0', '--check', '-o', str(fig)]) == 0
+    assert main(['sweep', '--config', str(CONFIG), '--axes', '3', '--frequencies', '10', '20',
+                 '30', '--settle-s', '1.0', '--check', '-o', str(fig)]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines()
             if line.startswith(('conventional', 'two_dof', 'model_following'))]
@@ -141,8 +141,8 @@ def test_bode_on_a_rotation_takes_the_rotational_numbers(capsys):
 
 
 def test_a_rotation_with_three_axes_is_a_one_line_error(capsys):
-    for argv in (['bode', '--axis', 'phi_y'], ['sweep', '--axis', 'phi_z', '--frequencies', '30'],
-                 ['bode', '--axes', '3', '--axis', 'phi_z']):
+    for argv in (['bode', '--axes', '3', '--axis', 'phi_y'],
+                 ['sweep', '--axes', '3', '--axis', 'phi_z', '--frequencies', '30']):
         assert main(argv[:1] + ['--config', str(CONFIG)] + argv[1:]) == 2
         captured = capsys.readouterr()
         assert captured.out == ''

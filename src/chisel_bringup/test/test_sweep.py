@@ -12,7 +12,8 @@ from conftest import CONFIG
 
 @pytest.fixture(scope='module')
 def config():
-    return load_config(CONFIG)
+    # The paper's three translations (the file's default is five axes).
+    return load_config(CONFIG, axes=3)
 
 
 @pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
@@ -40,12 +41,11 @@ def test_the_two_controllers_differ_measurably(config):
 
 
 # Five axes: the rotations phi_y, phi_z run the same loop with their own numbers.
-FIVE = ('force_sensor', 'virtual_model', 'admittance', 'drive_sim')
 
 
 @pytest.fixture(scope='module')
 def config5():
-    return load_config(CONFIG, {n: {'axes': 5} for n in FIVE})
+    return load_config(CONFIG, axes=5)
 
 
 @pytest.mark.parametrize('controller', ['conventional', 'two_dof', 'model_following'])
