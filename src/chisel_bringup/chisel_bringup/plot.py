@@ -153,6 +153,7 @@ def plot_run(runs, path, *, labels=None, axis=None):
     rotation = axis in ROTATION_AXES
     scale, x_unit, v_unit = axis_unit(axis)
     f_name, f_unit = ('torque τ', 'N m') if rotation else ('force F', 'N')
+    sym = f_name.split()[1]
     on_chiseling_axis = axis == runs[0].meta.get('chiseling_axis', 'y')
     width_mm = float(runs[0].meta.get('tissue_width_m', 0.01)) * 1e3
     for r in runs:
@@ -212,9 +213,9 @@ def plot_run(runs, path, *, labels=None, axis=None):
     for k, r in enumerate(force_runs):
         suffix = '' if same_force else f' ({labels[k]})'
         ax.plot(per_run[k]['t'], r.wrench[:, w], color=RAW_FORCE_COLOR if same_force
-                else colors[k], lw=0.8, label=f'raw F{suffix}')
+                else colors[k], lw=0.8, label=f'raw {sym}{suffix}')
         ax.plot(per_run[k]['t'], r.filtered_force_n[:, i], color=FILTERED_FORCE_COLOR,
-                lw=2.0, ls='-' if k == 0 else '--', label=f'filtered F_v{suffix}')
+                lw=2.0, ls='-' if k == 0 else '--', label=f'filtered {sym}_v{suffix}')
     lo = min(float(np.min(r.wrench[:, w])) for r in force_runs)
     hi = max(float(np.max(r.wrench[:, w])) for r in force_runs)
     if max(abs(lo), abs(hi)) > 10.0 and not rotation:
