@@ -30,7 +30,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.sync import StampJoin
+from chisel_common.sync import HaltWatch, StampJoin
 from chisel_common.wire import CdrError, graph_layouts
 
 from .engage import EngageRamp
@@ -60,8 +60,7 @@ class AdmittanceNode(Node):
         ros.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
                       raw=True)
         ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos, raw=True)
-        self._drive_halted = ''
-        self._halted_since_ns = None
+        self._drive = HaltWatch()
         self.drive_halted_cycles = 0
         if self.mode == 'realtime':
             self.create_subscription(DiagnosticStatus, topics.DRIVE_STATUS,
@@ -165,7 +164,7 @@ class AdmittanceNode(Node):
                              f' old (from {topics.PUBLISHER_NODE[topics.WRENCH]})')
             return
         if now - self._latest_state_rx_ns > timeout_ns:
-            self._trip(t_ns, self._quiet(topics.JOINT_STATES, now - self._latest_state_rx_ns))
+            self._trip(t_ns, topics.quiet(topics.JOINT_STATES, now - self._latest_state_rx_ns))
             return
         if self._tripped:
             self._tripped = False
@@ -188,8 +187,8 @@ class AdmittanceNode(Node):
             u = self._zero
             self.get_logger().warning('non-finite controller input: command zero',
                                       throttle_duration_sec=1.0)
-        elif self._halted_since_ns is not None and self._now_ns() - self._halted_since_ns > \
-                self.params.values['disengage_after_s'] * 1e9:
+        elif self._drive.longer_than(self._now_ns(),
+                                     self.params.values['disengage_after_s'] * 1e9):
             # The drive applies zero: so does the command, to fade in afterwards.
             # (A shorter halt, commands late on a loaded machine, ends at the next
             # command: the loop is intact and nothing needs to fade in.)
@@ -217,22 +216,14 @@ class AdmittanceNode(Node):
         self.pub_command.publish(command_bytes(t_ns, self._zero, self._wire.command))
 
     def _on_drive_status(self, msg):
-        halted = '' if msg.level == DiagnosticStatus.OK else msg.message
-        if halted and not self._drive_halted:
-            self.get_logger().warning(f'drive {halted}: commanding zero until it follows',
+        following = msg.level == DiagnosticStatus.OK
+        if not following and not self._drive.halted:
+            self.get_logger().warning(f'drive {msg.message}: commanding zero until it follows',
                                       throttle_duration_sec=1.0)
-        elif self._drive_halted and not halted:
+        elif following and self._drive.halted:
             self.get_logger().info('drive follows again: the command fades in',
                                    throttle_duration_sec=1.0)
-        if halted and self._halted_since_ns is None:
-            self._halted_since_ns = self._now_ns()
-        elif not halted:
-            self._halted_since_ns = None
-        self._drive_halted = halted
-
-    @staticmethod
-    def _quiet(topic, age_ns):
-        return f'no {topic} from {topics.PUBLISHER_NODE[topic]} for {age_ns * 1e-6:.1f} ms'
+        self._drive.update(following, msg.message, self._now_ns())
 
     def _watchdog(self):
         if self._last_input_rx_ns is None:
@@ -243,8 +234,8 @@ class AdmittanceNode(Node):
         state_age = now - (self._latest_state_rx_ns or 0)
         if input_age > timeout_ns or state_age > timeout_ns:
             # No sample to stamp it with: the zero carries the controller's time.
-            self._trip(now, self._quiet(topics.REFERENCE, input_age) if input_age > timeout_ns
-                       else self._quiet(topics.JOINT_STATES, state_age))
+            self._trip(now, topics.quiet(topics.REFERENCE, input_age) if input_age > timeout_ns
+                       else topics.quiet(topics.JOINT_STATES, state_age))
 
     # ---------------------------------------------------------------- health
     def _health(self):
@@ -260,8 +251,8 @@ class AdmittanceNode(Node):
         values['drive_halted_cycles'] = self.drive_halted_cycles
         if self._tripped:
             return DiagnosticStatus.WARN, f'watchdog: {self._trip_reason}', values
-        if self._drive_halted:
-            return DiagnosticStatus.WARN, f'drive {self._drive_halted}', values
+        if self._drive.halted:
+            return DiagnosticStatus.WARN, f'drive {self._drive.reason}', values
         return DiagnosticStatus.OK, 'ok', values
 
 

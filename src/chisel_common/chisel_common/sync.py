@@ -1,4 +1,4 @@
-"""ROS-free timing helpers of the nodes: the stamp join and the tick schedule.
+"""ROS-free timing helpers of the nodes: the stamp join, the tick schedule, the drive's halts.
 
 :class:`StampJoin`
     Joins inputs that carry the same header stamp (``t_k`` of sensor sample
@@ -9,9 +9,13 @@
     Absolute deadlines ``t_0 + k dt`` of a periodic source (the sensor, the
     drive): every tick whose deadline has passed is run, late ones are
     counted, nothing drifts (docs/graph.md, "Timers that keep time").
+:class:`HaltWatch`
+    Since when the drive has reported itself halted on its status topic: the
+    controller disengages, and the model holds on the drive, once a halt has
+    lasted longer than their limits (docs/design.md, *Faults and restarts*).
 """
 
-__all__ = ['StampJoin', 'TickSchedule']
+__all__ = ['StampJoin', 'TickSchedule', 'HaltWatch']
 
 
 class StampJoin:
@@ -144,3 +148,39 @@ class TickSchedule:
     def next_deadline(self):
         """Deadline of the next tick [ns]."""
         return self.time_of(self.next_k)
+
+
+class HaltWatch:
+    """The drive's reported state: following its commands, or halted since when and why.
+
+    Attributes
+    ----------
+    since_ns : int or None
+        When the current halt was first reported (None while following).
+    reason : str
+        The drive's message for the halt ('' while following).
+    """
+
+    def __init__(self):
+        self.since_ns = None
+        self.reason = ''
+
+    @property
+    def halted(self):
+        """Whether the drive last reported a halt."""
+        return self.since_ns is not None
+
+    def update(self, following, reason, now_ns):
+        """Take a status report; return how long the halt it ends lasted [ns], else None."""
+        ended = None
+        if not following and self.since_ns is None:
+            self.since_ns = int(now_ns)
+        elif following and self.since_ns is not None:
+            ended = int(now_ns) - self.since_ns
+            self.since_ns = None
+        self.reason = '' if following else str(reason)
+        return ended
+
+    def longer_than(self, now_ns, limit_ns):
+        """Whether the drive has been halted for more than ``limit_ns`` at ``now_ns``."""
+        return self.since_ns is not None and now_ns - self.since_ns > limit_ns

@@ -4,7 +4,7 @@ __all__ = [
     'AXES', 'ROTATION_AXES', 'NUM_AXES_CHOICES', 'joint_names', 'feedforward_joints',
     'WRENCH_COLUMNS', 'WRENCH', 'REFERENCE', 'FEEDFORWARD', 'TISSUE', 'COMMAND', 'JOINT_STATES',
     'CLOCK', 'DIAGNOSTICS', 'DRIVE_STATUS', 'GRAPH_TOPICS', 'TOPIC_TYPES', 'PUBLISHER_NODE',
-    'FEEDFORWARD_JOINTS', 'TISSUE_JOINTS', 'SENSOR_FRAME',
+    'FEEDFORWARD_JOINTS', 'TISSUE_JOINTS', 'SENSOR_FRAME', 'quiet',
 ]
 
 #: The translations [m] (REP-103).
@@ -70,6 +70,12 @@ PUBLISHER_NODE = {
     JOINT_STATES: '/chisel/drive_sim',
     DRIVE_STATUS: '/chisel/drive_sim',
 }
+
+
+def quiet(topic, age_ns):
+    """Return the one-line diagnosis of a quiet topic, naming the node that should publish it."""
+    return f'no {topic} from {PUBLISHER_NODE[topic]} for {age_ns * 1e-6:.1f} ms'
+
 
 # The feed-forward message carries both feed-forward models on F_v so the
 # controller can switch laws without waiting for the model node: the modified

@@ -2,7 +2,8 @@
 
 import pytest
 
-from chisel_common.sync import StampJoin, TickSchedule
+from chisel_common import topics
+from chisel_common.sync import HaltWatch, StampJoin, TickSchedule
 
 
 def test_lockstep_join_releases_complete_stamps_in_order():
@@ -79,3 +80,20 @@ def test_tick_schedule_needs_a_start():
         TickSchedule(1000).due(0)
     with pytest.raises(ValueError, match='period_ns'):
         TickSchedule(0)
+
+
+def test_halt_watch_times_a_halt_from_its_first_report_and_reports_its_length():
+    watch = HaltWatch()
+    assert not watch.halted and not watch.longer_than(10, 0)
+    assert watch.update(False, 'halted: no command', 1_000) is None
+    assert watch.update(False, 'halted: still', 5_000) is None   # a repeat keeps the start
+    assert watch.halted and watch.since_ns == 1_000 and watch.reason == 'halted: still'
+    assert watch.longer_than(51_001, 50_000) and not watch.longer_than(51_000, 50_000)
+    assert watch.update(True, 'following /chisel/admittance', 61_000) == 60_000
+    assert not watch.halted and watch.reason == '' and not watch.longer_than(10**9, 0)
+    assert watch.update(True, 'following', 70_000) is None        # no halt to end
+
+
+def test_a_quiet_topic_is_named_with_its_publisher():
+    assert topics.quiet(topics.JOINT_STATES, 3_456_000) == \
+        'no /chisel/drive/joint_states from /chisel/drive_sim for 3.5 ms'

@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
 from chisel_common.params import ParamSpec
-from chisel_common.sync import StampJoin
+from chisel_common.sync import HaltWatch, StampJoin
 from chisel_common.wire import CdrError, WrenchLayout, graph_layouts
 
 from .messages import output_bytes
@@ -82,8 +82,7 @@ class VirtualModelNode(Node):
         self.resyncs = 0
         self.ignored_samples = 0
         self._resync = False
-        self._drive_status = (True, '')
-        self._halted_since_ns = None
+        self._drive = HaltWatch()
         self._latest_state_data = None
         self._last_wrench_rx_ns = None
         if self.mode == 'realtime':
@@ -137,8 +136,7 @@ class VirtualModelNode(Node):
         # commands stopped, an intruder): the models hold on the drive.
         gap_ns = p['resync_gap_s'] * 1e9
         drive_gone = state_age > gap_ns
-        hold = drive_gone or (self._halted_since_ns is not None
-                              and now - self._halted_since_ns > gap_ns)
+        hold = drive_gone or self._drive.longer_than(now, gap_ns)
         if self.started and (self._resync or hold):
             self._resync_to_drive(at_rest=drive_gone)
         self._compute(t_ns, force, self._latest_state)
@@ -155,15 +153,10 @@ class VirtualModelNode(Node):
         self.resyncs += 1
 
     def _on_drive_status(self, msg):
-        following = msg.level == DiagnosticStatus.OK
-        now = self._now_ns()
-        if not following and self._halted_since_ns is None:
-            self._halted_since_ns = now
-        elif following and self._halted_since_ns is not None:
-            if now - self._halted_since_ns > self.params.values['resync_gap_s'] * 1e9:
-                self._resync = True  # the drive resumes from where it stopped
-            self._halted_since_ns = None
-        self._drive_status = (following, msg.message)
+        ended = self._drive.update(msg.level == DiagnosticStatus.OK, msg.message,
+                                   self._now_ns())
+        if ended is not None and ended > self.params.values['resync_gap_s'] * 1e9:
+            self._resync = True  # the drive resumes from where it stopped
 
     def _on_state(self, data):
         try:
@@ -220,12 +213,11 @@ class VirtualModelNode(Node):
             for topic, rx in ((topics.WRENCH, self._last_wrench_rx_ns),
                               (topics.JOINT_STATES, self._latest_state_rx_ns)):
                 if rx is not None and now - rx > timeout_ns:
-                    problems.append(f'no {topic} from {topics.PUBLISHER_NODE[topic]} for'
-                                    f' {(now - rx) * 1e-6:.0f} ms')
+                    problems.append(topics.quiet(topic, now - rx))
             if not self.guard.clean:
                 problems.append(f"{', '.join(self.guard.foreign)} publishes on {topics.WRENCH}")
-            if not self._drive_status[0]:
-                problems.append(f'drive {self._drive_status[1]}')
+            if self._drive.halted:
+                problems.append(f'drive {self._drive.reason}')
         if m.rejected_samples or self.stale_cycles:
             problems.append('rejected or stale samples')
         if problems:
