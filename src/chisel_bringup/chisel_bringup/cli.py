@@ -107,7 +107,7 @@ def cmd_sim(args):
 def cmd_analyze(args):
     """Events and error figures of one bag, or a comparison of two."""
     from .analysis import analyze
-    from .report import format_analysis, format_comparison
+    from .report import format_analysis, format_comparisons
     from .run_data import read_run
 
     from .timing import format_timing, loop_timing
@@ -133,7 +133,7 @@ def cmd_analyze(args):
         print(format_timing(timing))
     if len(results) == 2:
         print('== comparison')
-        print(format_comparison(results[0], results[1]))
+        print(format_comparisons(results[0], results[1]))
     return 0
 
 
@@ -204,7 +204,7 @@ def cmd_demo(args):
 
     from .graph_cli import run_and_summarize
     from .plot import plot_run
-    from .report import format_analysis, format_comparison
+    from .report import format_analysis, format_comparisons
     from .run_data import read_run
     from .timing import format_timing
 
@@ -225,7 +225,7 @@ def cmd_demo(args):
         print(format_analysis(analysis))
         print(format_timing(timing))
     print('== comparison (the paper: 2 DOF tracks the virtual model closer)')
-    print(format_comparison(results['conventional'], results['two_dof']))
+    print(format_comparisons(results['conventional'], results['two_dof']))
     figure = out / 'comparison.png'
     plot_run(runs, figure, labels=['conventional', '2 DOF'])
     print(f'figure: {figure}')

@@ -126,7 +126,7 @@ def run_and_summarize(config, scenario, controller, mode, out, duration=None, fo
 
 def cmd_graph(args):
     """Run the graph on a scenario with one, the paper's two or all three controllers."""
-    from .report import format_analysis, format_comparison
+    from .report import format_analysis, format_comparisons
     from .timing import format_timing
 
     controllers = expand_controllers(args.controller)
@@ -152,7 +152,7 @@ def cmd_graph(args):
             print(format_timing(timing), flush=True)
     for other in controllers[1:] if controllers[0] == 'conventional' else ():
         print(f'== comparison: {other} / conventional')
-        print(format_comparison(analyses['conventional'], analyses[other]))
+        print(format_comparisons(analyses['conventional'], analyses[other]))
     return 0
 
 

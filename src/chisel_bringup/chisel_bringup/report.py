@@ -6,7 +6,7 @@ from chisel_common.topics import ROTATION_AXES
 
 from .analysis import PHASES, compare
 
-__all__ = ['format_analysis', 'format_comparison', 'axis_unit']
+__all__ = ['format_analysis', 'format_comparison', 'format_comparisons', 'axis_unit']
 
 _ROWS = ('run',) + PHASES
 
@@ -85,3 +85,11 @@ def format_comparison(first, second, axis=None):
                      f'{fa.velocity_rms_m_s[axis] * scale:>{w}.3f}'
                      f'{fb.velocity_rms_m_s[axis] * scale:>{w}.3f}{r["velocity_rms_ratio"]}')
     return '\n'.join(lines)
+
+
+def format_comparisons(first, second):
+    """:func:`format_comparison` on the chiseling axis, then on each rotation both runs have."""
+    rotations = [a for a in ROTATION_AXES if a in first.figures['run'].position_rms_m
+                 and a in second.figures['run'].position_rms_m]
+    return '\n'.join(format_comparison(first, second, axis)
+                     for axis in [first.chiseling_axis] + rotations)
