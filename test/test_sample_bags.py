@@ -34,3 +34,7 @@ def test_sample_bags_show_the_paper_result():
     for phase in ('run', 'movement'):
         assert two.figures[phase].velocity_rms_m_s['y'] < conv.figures[phase].velocity_rms_m_s['y']
     assert conv.events.split_s is not None and two.events.split_s is not None
+    # `make bags` records the default graph: five axes, the wrist twist turning the chisel.
+    run = read_run(BAGS / 'default_two_dof')
+    assert run.axis_names == topics.AXES + topics.ROTATION_AXES
+    assert 0.001 < abs(run.drive_position_m[:, 3:]).max() < 0.2
