@@ -194,13 +194,20 @@ class Observer:
         return any(t > since_ns and np.linalg.norm(v) > speed for t, v in self.states[-50:])
 
     def stop_times(self, t_kill_ns):
-        """Return (speed at the kill, s to 10 % of it, s to rest) from the joint states."""
+        """Return (speed at the kill, s to 10 % of it, s to rest, largest gap [s]).
+
+        From the joint states this process received. The largest gap between
+        their stamps up to the stop says whether they show the decay: a test
+        process starved of CPU misses samples (a failure message shows it).
+        """
         before = [np.linalg.norm(v) for t, v in self.states if t <= t_kill_ns]
         v0 = before[-1]
         after = [(t, np.linalg.norm(v)) for t, v in self.states if t > t_kill_ns]
         t10 = next(t for t, s in after if s < 0.1 * v0)
         rest = next(t for t, s in after if s < AT_REST_M_S)
-        return v0, (t10 - t_kill_ns) * 1e-9, (rest - t_kill_ns) * 1e-9
+        stamps = [t_kill_ns] + [t for t, _ in after if t <= rest]
+        gap = max(b - a for a, b in zip(stamps, stamps[1:]))
+        return v0, (t10 - t_kill_ns) * 1e-9, (rest - t_kill_ns) * 1e-9, gap * 1e-9
 
     def largest_step(self, since_ns):
         """Largest change between consecutive commands after ``since_ns``, the stops, the gaps.
@@ -274,7 +281,7 @@ def _run_kill_restart(graph, obs, victim, nodes=None):
         # Not in the loop: the chisel goes on moving.
         assert obs.moving(0.02, since_ns=t_kill + 500_000_000)
     else:
-        figures.update(zip(('speed_m_s', 'to_10_percent_s', 'at_rest_s'),
+        figures.update(zip(('speed_m_s', 'to_10_percent_s', 'at_rest_s', 'largest_gap_s'),
                            obs.stop_times(t_kill)))
     if victim in LOST_NAME:
         assert obs.wait_named(t_kill, LOST_NAME[victim]), \
