@@ -3,9 +3,11 @@
 * conventional: ``u = v[P_V(F_v)]``, the proper model on the filtered force;
 * 2 DOF: ``u = v[P~_V(F_v)] + C (x[P_V(F)] - x_d)``;
 * model following (beyond the paper, docs/design.md, *The model-following
-  controller*): ``u = D^-1(v[P_V(F)]) + C_mf (x[P_V(F)] - x_d)``, the drive's
-  exact inverse (:class:`~chisel_admittance.drive_inverse.DriveInverse`)
-  applied to the reference velocity, plus a phase lead of higher gain.
+  controller*): ``u_k = (v_ref,k+1 - a v_ref,k) / ((1 - a) K_m)
+  + C_mf (x_ref,k - x_d,k)``, the drive's exact inverse
+  (:class:`~chisel_admittance.drive_inverse.DriveInverse`) taking the drive
+  from the reference velocity at ``t_k`` to the one at ``t_k+1`` (which the
+  virtual model computes), plus a phase lead of higher gain.
 
 Switching law on a running device must not jump the command (a force display
 moves a heavy mass next to a person). Decision: each law has a weight in
@@ -13,8 +15,8 @@ moves a heavy mass next to a person). Decision: each law has a weight in
 1 over ``switch_ramp_s`` while the others shrink in proportion:
 ``u = sum_c w_c u_c``. With the paper's two laws this is the blend
 ``u = beta (v_ff + C e) + (1 - beta) v_ff_proper``. Every law's state (the
-phase leads' lag states, the inverse's previous velocity) advances every
-cycle, so a law is warm when it is selected. In air the two feed-forward
+phase leads' lag states; the drive inverse has none) advances every cycle, so
+a law is warm when it is selected. In air the two feed-forward
 velocities of the paper's laws are equal (k = 0), so their ramp only fades
 the feedback.
 """
@@ -121,20 +123,17 @@ class AdmittanceLaw:
         self.phase_lead.reset()
         if self.mf_lead is not None:
             self.mf_lead.reset()
-            self.drive_inverse.reset()
         self.weights = self._one_hot()
 
     def restart(self, error_m):
         """Restart the laws' states after the loop was broken, keeping the weights.
 
         The phase leads start in their steady state on ``error_m`` (lag state
-        = error: no derivative kick) and the drive inverse forgets the wanted
-        velocity of before the break (docs/design.md, *Faults and restarts*).
+        = error: no derivative kick; docs/design.md, *Faults and restarts*).
         """
         self.phase_lead.reset(error_m)
         if self.mf_lead is not None:
             self.mf_lead.reset(error_m)
-            self.drive_inverse.reset()
 
     def copy_state_from(self, other):
         """Take every law's state, the selection and the weights of ``other``.
@@ -145,7 +144,6 @@ class AdmittanceLaw:
         self.phase_lead.lag_state = other.phase_lead.lag_state.copy()
         if self.mf_lead is not None and other.mf_lead is not None:
             self.mf_lead.lag_state = other.mf_lead.lag_state.copy()
-            self.drive_inverse.previous = other.drive_inverse.previous
         self.controller = other.controller
         self.weights = other.weights
 
@@ -154,7 +152,8 @@ class AdmittanceLaw:
         self.controller = self._checked(controller)
 
     def step(self, reference_position_m, drive_position_m, feedforward_velocity_m_s,
-             proper_feedforward_velocity_m_s, reference_velocity_m_s=None):
+             proper_feedforward_velocity_m_s, reference_velocity_m_s=None,
+             reference_next_velocity_m_s=None):
         """Compute the command of this cycle and advance every law's state.
 
         Parameters
@@ -170,6 +169,10 @@ class AdmittanceLaw:
         reference_velocity_m_s : array_like, optional
             ``v[P_V(F)]`` at ``t_k`` [m/s]; required when the law has its
             model-following parts.
+        reference_next_velocity_m_s : array_like, optional
+            ``v[P_V(F)]`` at ``t_k+1``, as the virtual model advanced it with
+            ``F_k`` held [m/s]; required with ``reference_velocity_m_s``. The
+            paper's laws never read it nor ``reference_velocity_m_s``.
         """
         n = len(self.phase_lead.q)
         x_ref = as_floats(reference_position_m, n)
@@ -177,10 +180,12 @@ class AdmittanceLaw:
         v_ff = as_floats(feedforward_velocity_m_s, n)
         v_ffp = as_floats(proper_feedforward_velocity_m_s, n)
         mf = self.mf_lead is not None
-        if mf and reference_velocity_m_s is None:
-            raise ValueError('reference_velocity_m_s is required by the model-following law')
+        if mf and (reference_velocity_m_s is None or reference_next_velocity_m_s is None):
+            raise ValueError('reference_velocity_m_s and reference_next_velocity_m_s are'
+                             ' required by the model-following law')
         v_ref = as_floats(reference_velocity_m_s, n) if mf else []
-        if not all(map(math.isfinite, x_ref + x_d + v_ff + v_ffp + v_ref)):
+        v_next = as_floats(reference_next_velocity_m_s, n) if mf else []
+        if not all(map(math.isfinite, x_ref + x_d + v_ff + v_ffp + v_ref + v_next)):
             zero = np.zeros(n)
             return Command(zero, zero, zero, zero, np.zeros(n, bool), True)
         error = [r - d for r, d in zip(x_ref, x_d)]
@@ -188,11 +193,10 @@ class AdmittanceLaw:
         feedback = [w2 * c for c in self.phase_lead.output_values(error)]
         unlimited = [w2 * a + wc * b for a, b in zip(v_ff, v_ffp)]
         if mf:
-            inverse = self.drive_inverse.command_values(v_ref)
+            inverse = self.drive_inverse.command_values(v_next, v_ref)
             unlimited = [u + wm * i for u, i in zip(unlimited, inverse)]
             feedback = [f + wm * c for f, c in zip(feedback, self.mf_lead.output_values(error))]
             self.mf_lead.advance(error)
-            self.drive_inverse.advance(v_ref)
         unlimited = [u + f for u, f in zip(unlimited, feedback)]
         limit = self.velocity_limit_m_s
         velocity = [min(max(u, -limit), limit) for u in unlimited]

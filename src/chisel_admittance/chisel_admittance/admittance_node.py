@@ -124,11 +124,13 @@ class AdmittanceNode(Node):
             return None, None
 
     def _on_reference(self, data):
+        # Joints: the axes at t_k, then '<axis>_next' at t_k+1 (topics.reference_joints).
         t_ns, x_ref = self._decode(self._wire.reference, data, 'position')
         if t_ns is not None:
             _, v_ref = self._decode(self._wire.reference, data, 'velocity')
             if v_ref is not None:
-                self._input_arrived('reference', t_ns, (x_ref, v_ref))
+                n = self._num_axes
+                self._input_arrived('reference', t_ns, (x_ref[:n], v_ref[:n], v_ref[n:]))
 
     def _on_feedforward(self, data):
         t_ns, v = self._decode(self._wire.feedforward, data, 'velocity')
@@ -181,7 +183,7 @@ class AdmittanceNode(Node):
             if all(map(math.isfinite, error)):
                 self.law.restart(error)
                 self._restart_lead = False
-        cmd = self.law.step(ref[0], x_d, ff[0], ff[1], ref[1])
+        cmd = self.law.step(ref[0], x_d, ff[0], ff[1], ref[1], ref[2])
         u = cmd.velocity_m_s.tolist()
         if cmd.rejected or not all(map(math.isfinite, u)):
             self.rejected_inputs += 1

@@ -70,27 +70,75 @@ def test_unknown_controller_is_rejected():
 
 
 def test_model_following_is_drive_inverse_of_the_reference_plus_its_lead():
+    # u_k = (v_ref,k+1 - a v_ref,k) / ((1 - a) K_m) + C_mf e_k, a = exp(-dt/T_m) (Eq 8).
     a = law('model_following', model_following=True)
-    v_ref = [0.01, 0.02, -0.03]
-    cmd = a.step([0.001, 0.0, 0.0], [0.0] * 3, [9.0] * 3, [9.0] * 3, v_ref)
-    # First cycle: no previous reference velocity (held), lag state 0: u = v_ref/K_m + k alpha e.
-    np.testing.assert_allclose(cmd.velocity_m_s, [0.01 + 30.0 * 1.46 * 0.001, 0.02, -0.03])
-    v_next = [0.02, 0.02, -0.03]
-    cmd = a.step([0.0] * 3, [0.0] * 3, [9.0] * 3, [9.0] * 3, v_next)
-    q = (1.0 - np.exp(-DT / 0.42)) * 0.001       # the lag state after e = 1 mm held
     a_x = np.exp(-DT / T_M[0])
-    expected = (0.02 - a_x * 0.01) / (1.0 - a_x) + 30.0 * (1.0 - 1.46) * q
+    v_ref, v_next = [0.01, 0.02, -0.03], [0.02, 0.02, -0.03]
+    cmd = a.step([0.001, 0.0, 0.0], [0.0] * 3, [9.0] * 3, [9.0] * 3, v_ref, v_next)
+    # Lag state 0: the lead is k alpha e; a constant wanted velocity needs u = v/K_m.
+    expected = (0.02 - a_x * 0.01) / (1.0 - a_x) + 30.0 * 1.46 * 0.001
     np.testing.assert_allclose(cmd.velocity_m_s, [expected, 0.02, -0.03], rtol=1e-12)
+    cmd = a.step([0.0] * 3, [0.0] * 3, [9.0] * 3, [9.0] * 3, v_next, v_next)
+    q = (1.0 - np.exp(-DT / 0.42)) * 0.001       # the lag state after e = 1 mm held
+    np.testing.assert_allclose(cmd.velocity_m_s, [0.02 + 30.0 * (1.0 - 1.46) * q, 0.02, -0.03],
+                               rtol=1e-12)
 
 
-def test_model_following_needs_its_parts_and_the_reference_velocity():
+def test_model_following_feedforward_makes_the_drive_move_at_the_reference_velocity():
+    # The drive of Eq 8 through its ZOH, v_d,k+1 = a v_d,k + (1 - a) K_m u_k, driven by
+    # the law's feed-forward (its command without the lead's part): with the
+    # controller's T_m, K_m the drive's, v_d,k = v_ref,k at every sample instant. With
+    # the lead in, the velocity error obeys Eq 8 driven by the lead alone:
+    # eps_k+1 = a eps_k + (1 - a) K_m u_fb,k.
+    t = np.arange(600) * DT
+    v_ref = np.column_stack([0.05 * np.sin(30.0 * t), 0.2 * t**2, 0.01 * (1 - np.cos(5 * t))])
+    x_ref = np.cumsum(v_ref, axis=0) * DT + 0.001 * np.sin(7.0 * t)[:, None]
+    a = np.exp(-DT / np.array(T_M))
+    for feedforward_only in (True, False):
+        ctl = law('model_following', model_following=True)
+        v, x = v_ref[0].copy(), np.zeros(3)
+        velocity, feedback = [], []
+        for k in range(len(t) - 1):
+            cmd = ctl.step(x_ref[k], x, [0.0] * 3, [0.0] * 3, v_ref[k], v_ref[k + 1])
+            velocity.append(v)
+            feedback.append(cmd.feedback_m_s)
+            u = cmd.velocity_m_s - (cmd.feedback_m_s if feedforward_only else 0.0)
+            x = x + u * DT + (v - u) * np.array(T_M) * (1.0 - a)   # Eq 8, K_m = 1
+            v = a * v + (1.0 - a) * u
+        velocity.append(v)
+        eps = np.array(velocity) - v_ref
+        if feedforward_only:
+            assert np.abs(eps).max() < 1e-9 * np.abs(v_ref).max()
+        else:
+            predicted = a * eps[:-1] + (1.0 - a) * np.array(feedback)
+            assert np.abs(eps).max() > 1e-6        # the lead acts on x_ref's wobble
+            np.testing.assert_allclose(eps[1:], predicted, rtol=0, atol=1e-12)
+
+
+def test_model_following_needs_its_parts_and_the_reference_velocities():
     with pytest.raises(ValueError, match='controller must be one of two_dof, conventional,'):
         law('model_following')
     a = law(model_following=True)
-    with pytest.raises(ValueError, match='reference_velocity_m_s'):
+    with pytest.raises(ValueError, match='reference_velocity_m_s and reference_next_velocity'):
         a.step([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3)
-    cmd = a.step([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [np.nan, 0.0, 0.0])
+    with pytest.raises(ValueError, match='reference_next_velocity_m_s'):
+        a.step([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3)
+    cmd = a.step([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [np.nan, 0.0, 0.0], [0.0] * 3)
     assert cmd.rejected
+    cmd = a.step([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0, np.inf, 0.0])
+    assert cmd.rejected
+
+
+def test_the_paper_laws_do_not_read_the_reference_velocities():
+    # Bit for bit the same command whatever v_ref and v_ref,k+1 are (finite).
+    rng = np.random.default_rng(3)
+    for controller in ('two_dof', 'conventional'):
+        plain, mf = law(controller), law(controller, model_following=True)
+        for _ in range(50):
+            x_ref, x_d, v_ff, v_ffp = (rng.normal(0.0, 0.01, 3) for _ in range(4))
+            a = plain.step(x_ref, x_d, v_ff, v_ffp)
+            b = mf.step(x_ref, x_d, v_ff, v_ffp, rng.normal(0.0, 1.0, 3), rng.normal(0.0, 1.0, 3))
+            assert np.array_equal(a.velocity_m_s, b.velocity_m_s)
 
 
 @pytest.mark.parametrize('first, second', [('two_dof', 'model_following'),
@@ -98,7 +146,7 @@ def test_model_following_needs_its_parts_and_the_reference_velocity():
                                            ('conventional', 'model_following')])
 def test_switching_to_and_from_model_following_ramps_without_a_jump(first, second):
     a = law(first, ramp=0.05, model_following=True)
-    args = ([0.002] * 3, [0.0] * 3, [0.05] * 3, [0.04] * 3, [0.03] * 3)
+    args = ([0.002] * 3, [0.0] * 3, [0.05] * 3, [0.04] * 3, [0.03] * 3, [0.03] * 3)
     commands = [a.step(*args).velocity_m_s[0] for _ in range(5)]
     a.select(second)
     # Halfway, change the mind: the weights still sum to 1.

@@ -39,13 +39,12 @@ def test_a_rejected_timeout_leaves_the_check_alone(node):
 
 def test_live_switch_to_model_following_keeps_every_law_state(node):
     law = node.law
-    law.step([0.002] * 3, [0.0] * 3, [0.01] * 3, [0.01] * 3, [0.02] * 3)
+    law.step([0.002] * 3, [0.0] * 3, [0.01] * 3, [0.01] * 3, [0.02] * 3, [0.03] * 3)
     q, q_mf = law.phase_lead.lag_state, law.mf_lead.lag_state
     result = node.set_parameters([Parameter('controller', value='model_following')])[0]
     assert result.successful, result.reason
     assert node.law.controller == 'model_following' and node.law.weights == (1.0, 0.0, 0.0)
     assert (node.law.phase_lead.lag_state == q).all()
     assert (node.law.mf_lead.lag_state == q_mf).all()
-    assert node.law.drive_inverse.previous == [0.02] * 3
     result = node.set_parameters([Parameter('model_following.gain_per_s', value=-1.0)])[0]
     assert not result.successful and 'model_following.gain_per_s' in result.reason

@@ -24,7 +24,8 @@ def _pair():
 
 
 def _inputs(rng):
-    return [rng.normal(0.0, 0.01, 5) for _ in range(5)]
+    # x_ref, x_d, v_ff, v_ff_proper, v_ref, v_ref at t_k+1.
+    return [rng.normal(0.0, 0.01, 5) for _ in range(6)]
 
 
 def test_each_group_computes_what_its_law_alone_computes():
@@ -49,9 +50,9 @@ def test_each_group_computes_what_its_law_alone_computes():
 def test_each_group_keeps_its_own_velocity_limit():
     stacked = StackedLaw(_pair())
     big = [5.0] * 5
-    cmd = stacked.step([0.0] * 5, [0.0] * 5, big, big, big)
+    cmd = stacked.step([0.0] * 5, [0.0] * 5, big, big, big, big)
     assert cmd.velocity_m_s.tolist() == [0.76] * 3 + [5.0] * 2
-    cmd = stacked.step([0.0] * 5, [0.0] * 5, [50.0] * 5, [50.0] * 5, [50.0] * 5)
+    cmd = stacked.step([0.0] * 5, [0.0] * 5, [50.0] * 5, [50.0] * 5, [50.0] * 5, [50.0] * 5)
     assert cmd.velocity_m_s.tolist() == [0.76] * 3 + [20.61] * 2
 
 
@@ -59,10 +60,11 @@ def test_a_non_finite_input_in_one_group_stops_all_and_advances_none():
     stacked, fresh = StackedLaw(_pair()), StackedLaw(_pair())
     rng = np.random.default_rng(2)
     ins = _inputs(rng)
-    bad = [v.copy() for v in ins]
-    bad[0][4] = math.nan
-    cmd = stacked.step(*bad)
-    assert cmd.rejected and not cmd.velocity_m_s.any()
+    for i in (0, 5):  # the reference position, the reference's next velocity
+        bad = [v.copy() for v in ins]
+        bad[i][4] = math.nan
+        cmd = stacked.step(*bad)
+        assert cmd.rejected and not cmd.velocity_m_s.any()
     # No group advanced: the next good cycle equals a fresh law's first.
     assert np.array_equal(stacked.step(*ins).velocity_m_s, fresh.step(*ins).velocity_m_s)
 

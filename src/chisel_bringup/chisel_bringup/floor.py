@@ -101,7 +101,7 @@ class FloorModel(_FloorNode):
     def _on_wrench(self, data):
         t_ns = stamp_ns(data)
         reference, feedforward, tissue = self._pubs
-        reference.publish(REFERENCE.encode(t_ns, _ZERO3, _ZERO3, _ZERO3))
+        reference.publish(REFERENCE.encode(t_ns, _ZERO6, _ZERO6, _ZERO6))
         feedforward.publish(FEEDFORWARD.encode(t_ns, _ZERO6, _ZERO6, _ZERO6))
         tissue.publish(TISSUE.encode(t_ns, _ZERO3, _ZERO3))
         self.stats['cycles'] += 1

@@ -20,7 +20,10 @@ class RunData:
 
     Per-axis arrays have shape ``(N, A)``: x, y, z [m, m/s, N], and with five
     axes then phi_y, phi_z [rad, rad/s, N m] (``filtered_force_n`` holds the
-    filtered torque there); scalar signals ``(N,)``.
+    filtered torque there); scalar signals ``(N,)``. ``reference_next_*`` is
+    the reference at ``t_k+1`` as the model computed it in cycle ``k`` (the
+    model-following law's input); NaN when read from a bag recorded before the
+    reference message carried it.
     """
 
     t_ns: np.ndarray
@@ -28,6 +31,8 @@ class RunData:
     filtered_force_n: np.ndarray
     reference_position_m: np.ndarray
     reference_velocity_m_s: np.ndarray
+    reference_next_position_m: np.ndarray    # the reference at t_k+1 (NaN: not recorded)
+    reference_next_velocity_m_s: np.ndarray
     feedforward_position_m: np.ndarray       # modified model P~_V(F_v)
     feedforward_velocity_m_s: np.ndarray
     proper_feedforward_position_m: np.ndarray
@@ -173,6 +178,7 @@ def read_run(bag_path):
     num_axes = 5 if topics.ROTATION_AXES[0] in first.name else 3
     axes = topics.joint_names(num_axes)
     proper = topics.feedforward_joints(axes)[num_axes:]
+    after = topics.next_joints(axes)
     run = RunData.empty(len(stamps), meta=meta, num_axes=num_axes)
     run.t_ns[:] = stamps
     for i, t in enumerate(stamps):
@@ -180,6 +186,12 @@ def read_run(bag_path):
         ref = by_topic[topics.REFERENCE][t]
         run.reference_position_m[i] = joint_field(ref, 'position', axes)
         run.reference_velocity_m_s[i] = joint_field(ref, 'velocity', axes)
+        if after[0] in ref.name:
+            run.reference_next_position_m[i] = joint_field(ref, 'position', after)
+            run.reference_next_velocity_m_s[i] = joint_field(ref, 'velocity', after)
+        else:  # recorded before the reference carried its next state
+            run.reference_next_position_m[i] = np.nan
+            run.reference_next_velocity_m_s[i] = np.nan
         ff = by_topic[topics.FEEDFORWARD][t]
         run.feedforward_position_m[i] = joint_field(ff, 'position', axes)
         run.feedforward_velocity_m_s[i] = joint_field(ff, 'velocity', axes)

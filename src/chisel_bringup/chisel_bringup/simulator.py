@@ -99,13 +99,16 @@ class Simulation:
                 sample = operator.sample(k, k * dt_s, x_d[:3], v_d[:3])
             out = model.step([sample[c] for c in columns], x_d)
             cmd = law.step(out.reference_position_m, x_d, out.feedforward_velocity_m_s,
-                           out.proper_feedforward_velocity_m_s, out.reference_velocity_m_s)
+                           out.proper_feedforward_velocity_m_s, out.reference_velocity_m_s,
+                           out.reference_next_velocity_m_s)
             drive.step(cmd.velocity_m_s, 0.0 if disturbance is None else disturbance[k])
             run.t_ns[k] = t_ns
             run.wrench[k] = sample
             run.filtered_force_n[k] = out.filtered_force_n
             run.reference_position_m[k] = out.reference_position_m
             run.reference_velocity_m_s[k] = out.reference_velocity_m_s
+            run.reference_next_position_m[k] = out.reference_next_position_m
+            run.reference_next_velocity_m_s[k] = out.reference_next_velocity_m_s
             run.feedforward_position_m[k] = out.feedforward_position_m
             run.feedforward_velocity_m_s[k] = out.feedforward_velocity_m_s
             run.proper_feedforward_position_m[k] = out.proper_feedforward_position_m

@@ -2,6 +2,7 @@
 
 __all__ = [
     'AXES', 'ROTATION_AXES', 'NUM_AXES_CHOICES', 'joint_names', 'feedforward_joints',
+    'reference_joints', 'next_joints', 'REFERENCE_JOINTS',
     'WRENCH_COLUMNS', 'WRENCH', 'REFERENCE', 'FEEDFORWARD', 'TISSUE', 'COMMAND', 'JOINT_STATES',
     'CLOCK', 'DIAGNOSTICS', 'DRIVE_STATUS', 'GRAPH_TOPICS', 'TOPIC_TYPES', 'PUBLISHER_NODE',
     'FEEDFORWARD_JOINTS', 'TISSUE_JOINTS', 'SENSOR_FRAME',
@@ -29,6 +30,16 @@ def joint_names(num_axes):
 def feedforward_joints(names):
     """The feed-forward message's joints for the axes ``names`` (see FEEDFORWARD_JOINTS)."""
     return tuple(names) + tuple(f'{a}_proper' for a in names)
+
+
+def next_joints(names):
+    """The joints of the reference's next state for the axes ``names`` (``<axis>_next``)."""
+    return tuple(f'{a}_next' for a in names)
+
+
+def reference_joints(names):
+    """The reference message's joints for the axes ``names`` (see REFERENCE_JOINTS)."""
+    return tuple(names) + next_joints(names)
 
 
 WRENCH = '/chisel/force_sensor/wrench'
@@ -76,6 +87,14 @@ PUBLISHER_NODE = {
 # model (Eq 19, 2 DOF) under the axis names, the proper model (Eq 9,
 # conventional) under '<axis>_proper'.
 FEEDFORWARD_JOINTS = feedforward_joints(AXES)
+
+# The reference message carries the proper model on the raw force at t_k under
+# the axis names and, under '<axis>_next', its state at t_k+1: the model has
+# already advanced it with F_k held (the cycle's ZOH step), and the
+# model-following law needs v_ref,k+1 to lead rather than lag the reference
+# (docs/design.md, *The model-following controller*). Older bags lack the
+# '_next' joints.
+REFERENCE_JOINTS = reference_joints(AXES)
 
 # Supported object z, then the chiseling-axis situation (1 = contact, Eq 14)
 # and the split flag as 0/1 positions of pseudo-joints.

@@ -339,7 +339,9 @@ class GraphLayouts:
     command : JointStateLayout
         Velocity command per axis.
     reference : JointStateLayout
-        Proper model on the raw force; effort = the raw force (torque on a rotation).
+        Proper model on the raw force at ``t_k`` (the axes), then its state at
+        ``t_k+1`` (``<axis>_next``, ``topics.reference_joints``); effort = the
+        raw force (torque on a rotation), held over the period, on both.
     feedforward : JointStateLayout
         Both feed-forward models on F_v; effort = F_v.
     tissue : JointStateLayout
@@ -352,7 +354,7 @@ class GraphLayouts:
                                              effort=False)
         self.command = JointStateLayout(self.names, position=False, velocity=True,
                                         effort=False)
-        self.reference = JointStateLayout(self.names)
+        self.reference = JointStateLayout(topics.reference_joints(self.names))
         self.feedforward = JointStateLayout(topics.feedforward_joints(self.names))
         self.tissue = JointStateLayout(topics.TISSUE_JOINTS, position=True, velocity=False,
                                        effort=True)

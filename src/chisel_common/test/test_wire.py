@@ -24,7 +24,7 @@ P6, V6, E6 = P3 + [4.0, 5.0, 6.0], V3 + [-7.0, 8.5, 0.0], E3 + E3
 CASES = [
     (wire.JOINT_STATES, (P3, V3), topics.AXES, (P3, V3, ())),
     (wire.COMMAND, (V3,), topics.AXES, ((), V3, ())),
-    (wire.REFERENCE, (P3, V3, E3), topics.AXES, (P3, V3, E3)),
+    (wire.REFERENCE, (P6, V6, E6), topics.REFERENCE_JOINTS, (P6, V6, E6)),
     (wire.FEEDFORWARD, (P6, V6, E6), topics.FEEDFORWARD_JOINTS, (P6, V6, E6)),
     (wire.TISSUE, (P3, E3), topics.TISSUE_JOINTS, (P3, (), E3)),
 ]
@@ -97,3 +97,15 @@ def test_a_corrupt_sequence_length_is_refused_without_allocating():
     struct.pack_into('<I', data, 4 + 8 + 8, 0x7FFFFFFF)
     with pytest.raises(wire.CdrError, match='exceeds the buffer'):
         wire.decode_joint_state(bytes(data))
+
+
+@pytest.mark.parametrize('num_axes', [3, 5])
+def test_the_reference_carries_the_axes_then_their_next_state(num_axes):
+    names = topics.joint_names(num_axes)
+    layout = wire.graph_layouts(num_axes).reference
+    assert layout.names == names + tuple(f'{a}_next' for a in names)
+    assert layout.fields == ('position', 'velocity', 'effort')
+    # A reader that asks for the axes only (the analysis, older tools) still gets them.
+    values = [float(i) for i in range(2 * num_axes)]
+    data = layout.encode(T_NS, values, values, values)
+    assert layout.decode(data, 'velocity', names) == (T_NS, values[:num_axes])

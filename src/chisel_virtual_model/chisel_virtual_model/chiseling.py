@@ -24,17 +24,23 @@ __all__ = ['ChiselingModel', 'ModelOutput']
 
 @dataclass(frozen=True)
 class ModelOutput:
-    """The model's outputs at ``t_k`` (before its states advance).
+    """The model's outputs at ``t_k`` (before its states advance), and the reference's next state.
 
     All arrays have one entry per axis: the translations x, y, z [m, N], then
     with five axes the rotations phi_y, phi_z [rad, N m] (``force_n`` holds the
     torques ty, tz there, as the rotational model renders them).
+    ``reference_next_*`` is the reference at ``t_k+1``: its state once it has
+    advanced over ``[t_k, t_k+1]`` with ``F_k`` held (step 6 of the cycle), the
+    value cycle ``k+1`` publishes unless a re-sync moves it (docs/design.md,
+    *The model-following controller*).
     """
 
     force_n: np.ndarray
     filtered_force_n: np.ndarray
     reference_position_m: np.ndarray
     reference_velocity_m_s: np.ndarray
+    reference_next_position_m: np.ndarray
+    reference_next_velocity_m_s: np.ndarray
     feedforward_position_m: np.ndarray
     feedforward_velocity_m_s: np.ndarray
     proper_feedforward_position_m: np.ndarray
@@ -200,18 +206,24 @@ class ChiselingModel:
             f_out, f_v_out = f + rot.clip(f_all[n:]), f_v + t_v
             rx, rv, fx, fv = ref.x + rrx, ref.v + rrv, ff.x + rfx, ff.v + rfv
             px, pv = ffp.x + rpx, ffp.v + rpv
+        ref.advance(f, contact_mask, z)
+        ff.advance(f_v, contact_mask, z)
+        ffp.advance(f_v, contact_mask, z)
+        self.low_pass.advance(f)
+        if self.rotation is None:
+            nx, nv = ref.x, ref.v
+        else:
+            self.rotation.advance(f_all[n:], x_all[n:], contact)
+            nx, nv = ref.x + self.rotation.reference.x, ref.v + self.rotation.reference.v
+        # rx, rv, ... are the lists of t_k: VirtualModel.advance replaces its
+        # lists, it does not mutate them.
         out = ModelOutput(
             force_n=np.array(f_out), filtered_force_n=np.array(f_v_out),
             reference_position_m=np.array(rx), reference_velocity_m_s=np.array(rv),
+            reference_next_position_m=np.array(nx), reference_next_velocity_m_s=np.array(nv),
             feedforward_position_m=np.array(fx), feedforward_velocity_m_s=np.array(fv),
             proper_feedforward_position_m=np.array(px),
             proper_feedforward_velocity_m_s=np.array(pv),
             supported_position_m=obj.position_m, contact=contact, split=obj.split,
             blow_peak_n=peak, blow_advance_m=advance, rejected=rejected)
-        ref.advance(f, contact_mask, z)
-        ff.advance(f_v, contact_mask, z)
-        ffp.advance(f_v, contact_mask, z)
-        self.low_pass.advance(f)
-        if self.rotation is not None:
-            self.rotation.advance(f_all[n:], x_all[n:], contact)
         return out

@@ -3,16 +3,19 @@
 import numpy as np
 
 from chisel_common.messages import joint_state_msg
-from chisel_common.topics import AXES, TISSUE_JOINTS, feedforward_joints
+from chisel_common.topics import AXES, TISSUE_JOINTS, feedforward_joints, reference_joints
 from chisel_common.wire import graph_layouts
 
 __all__ = ['reference_msg', 'feedforward_msg', 'tissue_msg', 'output_bytes']
 
 
 def reference_msg(t_ns, out, names=AXES):
-    """Proper model on the raw force: position, velocity; effort = the raw force."""
-    return joint_state_msg(t_ns, names, out.reference_position_m, out.reference_velocity_m_s,
-                           out.force_n)
+    """Proper model on the raw force at t_k, then at t_k+1; effort = the raw force (held)."""
+    return joint_state_msg(
+        t_ns, reference_joints(names),
+        np.concatenate([out.reference_position_m, out.reference_next_position_m]),
+        np.concatenate([out.reference_velocity_m_s, out.reference_next_velocity_m_s]),
+        np.concatenate([out.force_n, out.force_n]))
 
 
 def feedforward_msg(t_ns, out, names=AXES):
@@ -41,9 +44,12 @@ def output_bytes(t_ns, out, layouts=graph_layouts(3)):
     graph's ``layouts`` (:class:`~chisel_common.wire.GraphLayouts`).
     """
     f_v = out.filtered_force_n.tolist()
+    f = out.force_n.tolist()
     return (
-        layouts.reference.encode(t_ns, out.reference_position_m.tolist(),
-                                 out.reference_velocity_m_s.tolist(), out.force_n.tolist()),
+        layouts.reference.encode(
+            t_ns, out.reference_position_m.tolist() + out.reference_next_position_m.tolist(),
+            out.reference_velocity_m_s.tolist() + out.reference_next_velocity_m_s.tolist(),
+            f + f),
         layouts.feedforward.encode(
             t_ns, out.feedforward_position_m.tolist() + out.proper_feedforward_position_m.tolist(),
             out.feedforward_velocity_m_s.tolist() + out.proper_feedforward_velocity_m_s.tolist(),

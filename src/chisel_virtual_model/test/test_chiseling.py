@@ -45,6 +45,51 @@ def test_in_air_the_reference_follows_the_first_order_response(axis):
     assert not any(o.contact for o in outs)
 
 
+@pytest.mark.parametrize('axis', [0, 1])
+def test_the_next_state_is_the_first_order_response_one_period_on(axis):
+    # Cycle k also gives the reference at t_k+1 (its ZOH step with F_k held): the
+    # closed form at t + dt, and what cycle k+1 then outputs at t_k+1.
+    model = _model()
+    f = [0.0, 0.0, 0.0]
+    f[axis] = 3.0
+    outs = [model.step(f, BEHIND_TISSUE) for _ in range(500)]
+    t = (np.arange(len(outs)) + 1) * DT
+    m, c = AIR.mass_kg, AIR.damping_ns_m
+    decay = -np.expm1(-c * t / m)
+    v = np.array([o.reference_next_velocity_m_s[axis] for o in outs])
+    x = np.array([o.reference_next_position_m[axis] for o in outs])
+    np.testing.assert_allclose(v, 3.0 / c * decay, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(x, 3.0 / c * (t - m / c * decay), rtol=1e-9, atol=1e-15)
+    for now, later in zip(outs, outs[1:]):
+        assert np.array_equal(now.reference_next_velocity_m_s, later.reference_velocity_m_s)
+        assert np.array_equal(now.reference_next_position_m, later.reference_position_m)
+
+
+def test_the_next_state_in_contact_is_the_spring_s_step():
+    # In the tissue (situation (a)) the next state is Eq 9's step with the spring,
+    # m a + c v + k (x - z) = F, F held, from the reference's own state at t_k.
+    # Table 1 (a) is critically damped (w_n = 60 rad/s): with d = x - z - F/k,
+    # d(t) = (d0 + (v0 + w d0) t) exp(-w t), v(t) = (v0 - w t (v0 + w d0)) exp(-w t).
+    model = _model()
+    z = 0.002
+    model.supported_object.position_m = z
+    drive = [0.0, 0.003, 0.0]          # z <= x_d <= delta: in contact once F_v > 0
+    force = 20.0                        # below the dead band: no blow
+    outs = [model.step([0.0, force, 0.0], drive) for _ in range(30)]
+    assert all(o.contact for o in outs[1:])
+    m, c, k = CONTACT.mass_kg, CONTACT.damping_ns_m, CONTACT.stiffness_n_m
+    w = np.sqrt(k / m)
+    assert c == pytest.approx(2.0 * np.sqrt(k * m))
+    for out in outs[1:]:
+        d0 = out.reference_position_m[1] - z - force / k
+        v0 = out.reference_velocity_m_s[1]
+        decay = np.exp(-w * DT)
+        x1 = z + force / k + (d0 + (v0 + w * d0) * DT) * decay
+        v1 = (v0 - w * DT * (v0 + w * d0)) * decay
+        assert out.reference_next_position_m[1] == pytest.approx(x1, rel=1e-9, abs=1e-15)
+        assert out.reference_next_velocity_m_s[1] == pytest.approx(v1, rel=1e-9, abs=1e-15)
+
+
 def test_the_filtered_force_is_the_held_low_pass_response():
     model = _model()
     outs = [model.step([0.0, 5.0, 0.0], BEHIND_TISSUE) for _ in range(400)]
