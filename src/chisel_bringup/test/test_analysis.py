@@ -94,6 +94,8 @@ def build_run(pos_scale=None, vel_scale=None, controller='conventional'):
     # y: a 50 mm/s ramp from -20 mm; the drive lags by a known distance per stretch.
     run.reference_position_m[:, Y] = -0.02 + 0.05 * t
     run.reference_velocity_m_s[:, Y] = 0.05
+    run.reference_next_position_m[:, Y] = -0.02 + 0.05 * (t + 1e-3)
+    run.reference_next_velocity_m_s[:, Y] = 0.05
     for i in range(N):
         ph = phase_of(i)
         run.drive_position_m[i, Y] = run.reference_position_m[i, Y] \
@@ -122,6 +124,8 @@ def write_bag(run, bag_dir):
             out = SimpleNamespace(
                 reference_position_m=run.reference_position_m[i],
                 reference_velocity_m_s=run.reference_velocity_m_s[i],
+                reference_next_position_m=run.reference_next_position_m[i],
+                reference_next_velocity_m_s=run.reference_next_velocity_m_s[i],
                 force_n=run.wrench[i, :3],
                 feedforward_position_m=run.feedforward_position_m[i],
                 feedforward_velocity_m_s=run.feedforward_velocity_m_s[i],

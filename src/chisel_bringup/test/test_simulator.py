@@ -169,3 +169,79 @@ def test_model_following_beats_conventional_in_every_phase(scenario):
         assert fig.velocity_rms_m_s['y'] < 0.1 * conv[phase].velocity_rms_m_s['y'], phase
         assert fig.position_rms_m['y'] < 0.5 * two[phase].position_rms_m['y'], phase
         assert fig.velocity_rms_m_s['y'] < two[phase].velocity_rms_m_s['y'], phase
+
+
+def _drive_model(config):
+    """Eq 8's ``a = exp(-dt/T_m)`` and ``K_m`` per axis, from the drive's parameters."""
+    drive = config['drive_sim']
+    t_m = list(drive['time_constant_s']) + (list(drive['rotation.time_constant_s'])
+                                            if drive['axes'] == 5 else [])
+    k_m = list(drive['gain']) + (list(drive['rotation.gain']) if drive['axes'] == 5 else [])
+    return np.exp(-DT / np.array(t_m)), np.array(k_m)
+
+
+@pytest.mark.parametrize('axes', [3, 5])
+def test_model_following_drive_is_at_the_reference_velocity_but_for_its_lead(axes):
+    # The whole loop on the default scenario (air, contact, blows): the model hands
+    # the controller v_ref,k+1, the reference it then outputs at t_k+1; the law's
+    # feed-forward is Eq 8's exact inverse from v_ref,k to v_ref,k+1, so the drive's
+    # velocity error eps = v_d - v_ref obeys Eq 8 driven by the lead's part alone:
+    # eps_k+1 = a eps_k + (1 - a) K_m (u_k - u_ff,k), from eps_0 = 0.
+    config = load_config(CONFIG, {'admittance': {'controller': 'model_following'}}, axes=axes)
+    run = Simulation(config).run(Scenario.from_yaml(SCENARIO).samples(DT))
+    a, k_m = _drive_model(config)
+    v_ref, v_next = run.reference_velocity_m_s, run.reference_next_velocity_m_s
+    assert np.array_equal(v_next[:-1], v_ref[1:])
+    assert np.abs(run.command_m_s).max() < 0.7            # never limited here
+    u_ff = (v_next - a * v_ref) / ((1.0 - a) * k_m)
+    eps = run.drive_velocity_m_s - v_ref
+    assert np.abs(eps[0]).max() == 0.0
+    predicted = a * eps[:-1] + (1.0 - a) * k_m * (run.command_m_s[:-1] - u_ff[:-1])
+    scale = np.abs(v_ref).max(axis=0)
+    assert np.all(np.abs(eps[1:] - predicted).max(axis=0) < 1e-12 * scale)
+    # What the lead adds is small: the drive is within 0.1 % of the reference's peak.
+    assert np.all(np.abs(eps).max(axis=0) < 1e-3 * scale)
+
+
+@pytest.mark.parametrize('axes', [3, 5])
+def test_a_bag_without_the_next_state_still_reads(tmp_path, axes):
+    # Bags recorded before the reference carried '<axis>_next' (bags/ holds two):
+    # every signal as before, the next state NaN.
+    from rclpy.serialization import serialize_message
+
+    from chisel_bringup.bag import BagWriter
+    from chisel_common.cdr import canonicalize
+    from chisel_common.messages import joint_state_msg
+
+    config = load_config(CONFIG, {'admittance': {'controller': 'model_following'}}, axes=axes)
+    names = topics.joint_names(axes)
+    wrench = Scenario.from_yaml(SCENARIO).samples(DT)[:300]
+    bag = tmp_path / 'old'
+    with BagWriter(bag, flush_interval_s=None) as writer:
+        for topic in topics.GRAPH_TOPICS:
+            writer.add_topic(topic, topics.TOPIC_TYPES[topic])
+
+        def write(t_ns, messages):
+            for topic, msg in messages:
+                if topic == topics.REFERENCE:  # the old contract: the axes only
+                    msg = joint_state_msg(t_ns, names, msg.position[:axes],
+                                          msg.velocity[:axes], msg.effort[:axes])
+                data = canonicalize(serialize_message(msg), topics.TOPIC_TYPES[topic])
+                writer.write(topic, data, t_ns, t_ns)
+
+        run = Simulation(config).run(wrench, on_cycle=write)
+    back = read_run(bag)
+    assert back.num_axes == axes
+    for name, expected in run.arrays().items():
+        if name.startswith('reference_next_'):
+            assert np.isnan(getattr(back, name)).all(), name
+        else:
+            np.testing.assert_array_equal(getattr(back, name), expected, err_msg=name)
+
+
+def test_the_sample_bags_read_without_the_next_state():
+    from conftest import WORKSPACE
+    for name in ('default_conventional', 'default_two_dof'):
+        run = read_run(WORKSPACE / 'bags' / name)
+        assert run.num_samples == 7500 and np.isfinite(run.reference_velocity_m_s).all()
+        assert np.isnan(run.reference_next_velocity_m_s).all()
