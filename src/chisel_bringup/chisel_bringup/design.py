@@ -252,7 +252,8 @@ def closed_loop_velocity(config, controller, axis=None):
             [b['low_pass'], b['reference'], b['feedforward'], err, b['phase_lead'], cmd,
              b['drive']], inputs='F', outputs='v_d', check_unused=False)
     if controller == 'model_following':
-        # u = (v_ref + T_m a_ref)/K_m + C_mf (x[P_V(F)] - x_d).
+        # u = (v_ref + T_m a_ref)/K_m + C_mf (x[P_V(F)] - x_d): the continuous form of
+        # the law's inverse from v_ref,k to v_ref,k+1 (exact at the sample instants).
         err = control.summing_junction(inputs=['x_ref', '-x_d'], output='e', name='e_sum')
         cmd = control.summing_junction(inputs=['u_ff', 'u_fb'], output='u', name='u_sum')
         return control.interconnect(

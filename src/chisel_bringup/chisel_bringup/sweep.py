@@ -49,7 +49,9 @@ def analytic_velocity_response(config, controller, frequencies_rad_s, axis='y'):
     ``G_mf = (P_Dv D^-1 + P_Dx C_mf) P_V / (1 + P_Dx C_mf)`` with the drive
     inverse ``D^-1 = (T_m' s + 1)/K_m'`` on the controller's own ``T_m'``, ``K_m'``
     (equal to the drive's: ``G_mf = P_V``), in the air situation (Table 1 (b):
-    ``P_V = P~_V = 1/(m s^2 + c s)``).
+    ``P_V = P~_V = 1/(m s^2 + c s)``). The law's discrete inverse, from ``v_ref,k`` to
+    ``v_ref,k+1``, is this ``D^-1`` exactly at the sample instants (``P_Dv D^-1 = 1``,
+    no period of lag); what the sampled loop adds is the held force sample, ``w dt/2``.
     """
     i = AXES.index(axis)
     drive, model, adm = config['drive_sim'], config['virtual_model'], config['admittance']

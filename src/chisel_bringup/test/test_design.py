@@ -199,3 +199,30 @@ def test_bad_arguments(config):
         loop_design(config, axis='w')
     with pytest.raises(ValueError, match='controller'):
         closed_loop_velocity(config, 'pid')
+
+
+def test_the_inverse_on_the_measured_velocity_would_not_keep_the_margins(config):
+    # docs/design.md, "The model-following controller": u_k = (v_ref,k+1 - a v_d,k) /
+    # ((1 - a) K_m) also puts the drive on v_ref,k+1, but adds a velocity feedback of
+    # gain a/((1 - a) K_m) around the drive. Its loop, closed form of the ZOH drive
+    # (velocity v' = b v + K (1 - b) u, b = exp(-dt/T_m)) with the lead's sampled loop:
+    # 2 ms more delay at the nominal drive makes it unstable. The shipped law, on
+    # v_ref,k, keeps the feed-forward out of the loop (stable in all 27 cases, above).
+    import control
+    dt = config['drive_sim']['control_period_s']
+    tm, km = _params(config, lead='model_following')[:2]
+    a = np.exp(-dt / tm)
+    g_v = a / ((1.0 - a) * km)
+    assert g_v == pytest.approx(tm / dt - 0.5, rel=0.01)
+
+    def closed_loop_radius(extra_periods):
+        p_dv = control.tf([km * (1.0 - a)], [1.0, -a], dt)
+        delay = control.tf([1.0], [1.0] + [0.0] * extra_periods, dt)
+        loop = control.minreal(sampled_loop(config, 'model_following',
+                                            extra_delay_s=extra_periods * dt)
+                               + g_v * p_dv * delay, verbose=False)
+        return float(np.max(np.abs(control.feedback(loop, 1).poles())))
+
+    assert closed_loop_radius(0) < 1.0
+    assert closed_loop_radius(2) > 1.0
+    assert robustness(config, 'model_following').stable

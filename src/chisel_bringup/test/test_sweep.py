@@ -36,3 +36,18 @@ def test_the_two_controllers_differ_measurably(config):
     measured = measure_velocity_response(config, 'conventional', w).response[0]
     assert abs(np.degrees(np.angle(measured / two))) > 5.0 \
         or abs(20 * np.log10(abs(measured) / abs(two))) > 0.5
+
+
+def test_model_following_lags_its_analytic_loop_only_by_the_held_force_sample(config):
+    # The leading drive inverse makes P_Dv D^-1 = 1 at the sample instants: what is
+    # left between the 1 kHz loop and s G_mf is the force sample held over a period,
+    # a delay of dt/2 (phase -w dt/2, gain 1). The lagging inverse added a period more.
+    dt = config['drive_sim']['control_period_s']
+    freqs = np.array([10.0, 30.0])
+    measured = measure_velocity_response(config, 'model_following', freqs)
+    for j, w in enumerate(freqs):
+        expected = analytic_velocity_response(config, 'model_following', [w],
+                                              measured.axes[j])[0]
+        ratio = measured.response[j] / expected
+        assert abs(20 * np.log10(abs(ratio))) < 0.01, w
+        assert np.degrees(np.angle(ratio)) == pytest.approx(-np.degrees(w * dt / 2), abs=0.1)
