@@ -58,7 +58,7 @@ class StackedLaw:
 
     @property
     def weights(self):
-        """tuple of float: The blend weights (the same in every group)."""
+        """Tuple of float: the blend weights (the same in every group)."""
         return self.laws[0].weights
 
     @property

@@ -28,7 +28,7 @@ DEFAULT_CONFIG = Path('config/chisel.yaml')
 
 
 def axes_overrides(axes, overrides=None):
-    """``overrides`` (``{node: {name: value}}``) with ``axes`` set for every node.
+    """Return ``overrides`` (``{node: {name: value}}``) with ``axes`` set for every node.
 
     ``axes`` None leaves them as they are (the file decides).
     """

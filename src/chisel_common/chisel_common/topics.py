@@ -19,7 +19,7 @@ WRENCH_COLUMNS = {'x': 0, 'y': 1, 'z': 2, 'phi_y': 4, 'phi_z': 5}
 
 
 def joint_names(num_axes):
-    """The joint names of a graph with ``num_axes`` axes (3: x y z; 5: and phi_y phi_z)."""
+    """Return the joint names of a graph with ``num_axes`` axes (3: x y z; 5: and phi_y phi_z)."""
     if num_axes == 3:
         return AXES
     if num_axes == 5:
@@ -28,17 +28,17 @@ def joint_names(num_axes):
 
 
 def feedforward_joints(names):
-    """The feed-forward message's joints for the axes ``names`` (see FEEDFORWARD_JOINTS)."""
+    """Return the feed-forward message's joints for the axes ``names`` (see FEEDFORWARD_JOINTS)."""
     return tuple(names) + tuple(f'{a}_proper' for a in names)
 
 
 def next_joints(names):
-    """The joints of the reference's next state for the axes ``names`` (``<axis>_next``)."""
+    """Return the joints of the reference's next state for the axes ``names`` (``<axis>_next``)."""
     return tuple(f'{a}_next' for a in names)
 
 
 def reference_joints(names):
-    """The reference message's joints for the axes ``names`` (see REFERENCE_JOINTS)."""
+    """Return the reference message's joints for the axes ``names`` (see REFERENCE_JOINTS)."""
     return tuple(names) + next_joints(names)
 
 

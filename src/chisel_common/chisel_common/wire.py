@@ -362,7 +362,7 @@ class GraphLayouts:
 
 @functools.lru_cache(maxsize=None)
 def graph_layouts(num_axes):
-    """The :class:`GraphLayouts` of ``num_axes`` axes (built once per count)."""
+    """Return the :class:`GraphLayouts` of ``num_axes`` axes (built once per count)."""
     return GraphLayouts(num_axes)
 
 

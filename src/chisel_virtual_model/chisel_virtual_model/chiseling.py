@@ -206,6 +206,13 @@ class ChiselingModel:
             f_out, f_v_out = f + rot.clip(f_all[n:]), f_v + t_v
             rx, rv, fx, fv = ref.x + rrx, ref.v + rrv, ff.x + rfx, ff.v + rfv
             px, pv = ffp.x + rpx, ffp.v + rpv
+        # The outputs at t_k, copied before the states advance.
+        now = dict(
+            force_n=np.array(f_out), filtered_force_n=np.array(f_v_out),
+            reference_position_m=np.array(rx), reference_velocity_m_s=np.array(rv),
+            feedforward_position_m=np.array(fx), feedforward_velocity_m_s=np.array(fv),
+            proper_feedforward_position_m=np.array(px),
+            proper_feedforward_velocity_m_s=np.array(pv))
         ref.advance(f, contact_mask, z)
         ff.advance(f_v, contact_mask, z)
         ffp.advance(f_v, contact_mask, z)
@@ -215,15 +222,10 @@ class ChiselingModel:
         else:
             self.rotation.advance(f_all[n:], x_all[n:], contact)
             nx, nv = ref.x + self.rotation.reference.x, ref.v + self.rotation.reference.v
-        # rx, rv, ... are the lists of t_k: VirtualModel.advance replaces its
-        # lists, it does not mutate them.
+        # The reference at t_k+1: step 6's advance, which the controller's
+        # model-following feed-forward needs at t_k.
         out = ModelOutput(
-            force_n=np.array(f_out), filtered_force_n=np.array(f_v_out),
-            reference_position_m=np.array(rx), reference_velocity_m_s=np.array(rv),
             reference_next_position_m=np.array(nx), reference_next_velocity_m_s=np.array(nv),
-            feedforward_position_m=np.array(fx), feedforward_velocity_m_s=np.array(fv),
-            proper_feedforward_position_m=np.array(px),
-            proper_feedforward_velocity_m_s=np.array(pv),
             supported_position_m=obj.position_m, contact=contact, split=obj.split,
-            blow_peak_n=peak, blow_advance_m=advance, rejected=rejected)
+            blow_peak_n=peak, blow_advance_m=advance, rejected=rejected, **now)
         return out

@@ -84,12 +84,12 @@ class RotationalModel:
         self.in_cut = other.in_cut
 
     def clip(self, torque_nm):
-        """The torque as the display renders it: each value clipped to the torque limit."""
+        """Return the torque as the display renders it: each value clipped to the limit."""
         limit = self.torque_limit_nm
         return [min(max(t, -limit), limit) for t in torque_nm]
 
     def outputs(self):
-        """``(filtered torque, [x, v] of reference, feed-forward, proper feed-forward)``."""
+        """Return ``(filtered torque, [x, v] of reference, feed-forward, proper feed-forward)``."""
         return list(self.low_pass.values), [(m.x, m.v) for m in self.models]
 
     def advance(self, torque_nm, drive_angle_rad, in_cut):
