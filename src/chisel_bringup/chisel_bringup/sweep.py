@@ -124,7 +124,10 @@ def analytic_velocity_response(config, controller, frequencies_rad_s, axis='y'):
     inverse ``D^-1 = (T_m' s + 1)/K_m'`` on the controller's own ``T_m'``, ``K_m'``
     (equal to the drive's: ``G_mf = P_V``), in the air situation (Table 1 (b):
     ``P_V = P~_V = 1/(m s^2 + c s)``). On a rotation (``phi_y``, ``phi_z``) the
-    same forms with the rotational numbers (:func:`axis_parameters`).
+    same forms with the rotational numbers (:func:`axis_parameters`). The law's
+    discrete inverse, from ``v_ref,k`` to ``v_ref,k+1``, is this ``D^-1`` exactly at
+    the sample instants (``P_Dv D^-1 = 1``, no period of lag); what the sampled loop
+    adds is the held force sample, ``w dt/2``.
     """
     p = axis_parameters(config, axis)
     s = 1j * np.asarray(frequencies_rad_s, dtype=float)
