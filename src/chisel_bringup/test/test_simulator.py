@@ -205,7 +205,7 @@ def test_model_following_drive_is_at_the_reference_velocity_but_for_its_lead(axe
 
 @pytest.mark.parametrize('axes', [3, 5])
 def test_a_bag_without_the_next_state_still_reads(tmp_path, axes):
-    # Bags recorded before the reference carried '<axis>_next' (bags/ holds two):
+    # Bags recorded before the reference carried '<axis>_next':
     # every signal as before, the next state NaN.
     from rclpy.serialization import serialize_message
 
@@ -239,9 +239,14 @@ def test_a_bag_without_the_next_state_still_reads(tmp_path, axes):
             np.testing.assert_array_equal(getattr(back, name), expected, err_msg=name)
 
 
-def test_the_sample_bags_read_without_the_next_state():
+def test_the_sample_bags_carry_the_next_state():
+    # `make bags` records the current contract: the reference's next state is
+    # the reference of the following cycle (the model holds F_k over the period).
     from conftest import WORKSPACE
     for name in ('default_conventional', 'default_two_dof'):
         run = read_run(WORKSPACE / 'bags' / name)
-        assert run.num_samples == 7500 and np.isfinite(run.reference_velocity_m_s).all()
-        assert np.isnan(run.reference_next_velocity_m_s).all()
+        assert run.num_samples == 7500 and run.num_axes == 5
+        np.testing.assert_array_equal(run.reference_next_position_m[:-1],
+                                      run.reference_position_m[1:])
+        np.testing.assert_array_equal(run.reference_next_velocity_m_s[:-1],
+                                      run.reference_velocity_m_s[1:])
