@@ -188,6 +188,19 @@ class AdmittanceLaw:
         if not all(map(math.isfinite, x_ref + x_d + v_ff + v_ffp + v_ref + v_next)):
             zero = np.zeros(n)
             return Command(zero, zero, zero, zero, np.zeros(n, bool), True)
+        return Command(*map(np.array, self.step_values(x_ref, x_d, v_ff, v_ffp, v_ref, v_next)),
+                       False)
+
+    def step_values(self, x_ref, x_d, v_ff, v_ffp, v_ref, v_next):
+        """:meth:`step` on lists of finite floats; return its lists, no :class:`Command`.
+
+        ``(velocity, unlimited, feedback, error, limited)``; ``v_ref`` and
+        ``v_next`` may be empty without the model-following parts. The
+        caller has converted and checked the inputs (:meth:`step`, or
+        :class:`~chisel_admittance.stacked_law.StackedLaw` once for all its
+        groups): this is the 1 kHz path, without numpy.
+        """
+        mf = self.mf_lead is not None
         error = [r - d for r, d in zip(x_ref, x_d)]
         w2, wc, wm = self.weights
         feedback = [w2 * c for c in self.phase_lead.output_values(error)]
@@ -202,8 +215,7 @@ class AdmittanceLaw:
         velocity = [min(max(u, -limit), limit) for u in unlimited]
         self.phase_lead.advance(error)
         self._ramp_weights()
-        return Command(np.array(velocity), np.array(unlimited), np.array(feedback),
-                       np.array(error), np.array([abs(u) > limit for u in unlimited]), False)
+        return velocity, unlimited, feedback, error, [abs(u) > limit for u in unlimited]
 
     def _ramp_weights(self):
         i = CONTROLLERS.index(self.controller)

@@ -97,21 +97,23 @@ class StackedLaw:
              proper_feedforward_velocity_m_s, reference_velocity_m_s=None,
              reference_next_velocity_m_s=None):
         """One cycle of every group (arguments as :meth:`AdmittanceLaw.step`, all axes)."""
-        inputs = [reference_position_m, drive_position_m, feedforward_velocity_m_s,
-                  proper_feedforward_velocity_m_s]
         n = self.num_axes
-        inputs = [as_floats(a, n) for a in inputs]
-        optional = [None if a is None else as_floats(a, n)
+        given = (reference_position_m, drive_position_m, feedforward_velocity_m_s,
+                 proper_feedforward_velocity_m_s)
+        inputs = [as_floats(a, n) for a in given]
+        optional = [[] if a is None else as_floats(a, n)
                     for a in (reference_velocity_m_s, reference_next_velocity_m_s)]
-        if not all(math.isfinite(v) for a in inputs + optional if a is not None for v in a):
+        if not all(optional) and any(law.mf_lead is not None for law in self.laws):
+            raise ValueError('reference_velocity_m_s and reference_next_velocity_m_s are'
+                             ' required by the model-following law')
+        if not all(math.isfinite(v) for a in inputs + optional for v in a):
             # A non-finite input in any group stops the whole device, and no
             # group's state advances (as in AdmittanceLaw.step).
             zero = np.zeros(n)
             return Command(zero, zero, zero, zero, np.zeros(n, bool), True)
-        parts = [self._split(a) for a in inputs]
-        parts += [self._split(a) if a is not None else [None] * len(self.laws)
-                  for a in optional]
-        commands = [law.step(*(p[i] for p in parts)) for i, law in enumerate(self.laws)]
-        return Command(*(np.concatenate([getattr(c, f) for c in commands])
-                         for f in ('velocity_m_s', 'unlimited_m_s', 'feedback_m_s', 'error_m',
-                                   'limited')), False)
+        parts = [self._split(a) if a else [[]] * len(self.laws) for a in inputs + optional]
+        out = ([], [], [], [], [])
+        for i, law in enumerate(self.laws):
+            for joined, values in zip(out, law.step_values(*(p[i] for p in parts))):
+                joined.extend(values)
+        return Command(*map(np.array, out), False)
