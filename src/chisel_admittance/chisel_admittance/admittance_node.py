@@ -123,13 +123,15 @@ class AdmittanceNode(Node):
             return None, None
 
     def _on_reference(self, data):
-        # Joints: the axes at t_k, then '<axis>_next' at t_k+1 (topics.reference_joints).
-        t_ns, x_ref = self._decode(self._wire.reference, data, 'position')
-        if t_ns is not None:
-            _, v_ref = self._decode(self._wire.reference, data, 'velocity')
-            if v_ref is not None:
-                n = self._num_axes
-                self._input_arrived('reference', t_ns, (x_ref[:n], v_ref[:n], v_ref[n:]))
+        # Joints: the axes at t_k, then '<axis>_next' at t_k+1 (topics.reference_joints);
+        # position, velocity and effort in one unpack.
+        try:
+            t_ns, (x_ref, v_ref, _) = self._wire.reference.decode_all(data)
+        except CdrError:
+            self.bad_messages += 1
+            return
+        n = self._num_axes
+        self._input_arrived('reference', t_ns, (x_ref[:n], v_ref[:n], v_ref[n:]))
 
     def _on_feedforward(self, data):
         t_ns, v = self._decode(self._wire.feedforward, data, 'velocity')

@@ -206,6 +206,24 @@ class JointStateLayout(_Layout):
         msg = decode_joint_state(data)
         return msg['t_ns'], _lookup(msg, field, names)
 
+    def decode_all(self, data):
+        """Return ``(t_ns, [values per filled field])`` in the layout's names and field order.
+
+        One unpack for every field (the hot path reads position and velocity of
+        one message); any other ``JointState`` is parsed in full, looked up by name.
+
+        Raises
+        ------
+        CdrError
+            If the bytes are no ``JointState`` or lack a field for a name.
+        """
+        parts = self._unpack(data)
+        if parts is not None:
+            sec, nanosec = parts[0]
+            return sec * _NS + nanosec, [list(p) for p in parts[1:]]
+        msg = decode_joint_state(data)
+        return msg['t_ns'], [_lookup(msg, field, self.names) for field in self.fields]
+
 
 def _lookup(msg, field, names):
     values = msg[field]

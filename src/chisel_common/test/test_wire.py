@@ -80,6 +80,21 @@ def test_other_publishers_layouts_are_read_by_name():
         bytes(serialize_message(other))) == (7, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
 
 
+def test_decode_all_reads_every_field_in_one_go_like_rclpy():
+    layout = wire.graph_layouts(5).joint_states
+    data = layout.encode(T_NS, [1.0, 2.0, 3.0, 0.1, 0.2], [4.0, 5.0, 6.0, 0.3, 0.4])
+    typed = deserialize_message(data, JointState)
+    assert layout.decode_all(data) == (T_NS, [list(typed.position), list(typed.velocity)])
+    # Another publisher's order: looked up by name.
+    msg = joint_state_msg(42, ('phi_z', 'x', 'y', 'z', 'phi_y'), (5.0, 1.0, 2.0, 3.0, 4.0),
+                          (0.5, 0.1, 0.2, 0.3, 0.4), ())
+    assert layout.decode_all(bytes(serialize_message(msg))) == (
+        42, [[1.0, 2.0, 3.0, 4.0, 5.0], [0.1, 0.2, 0.3, 0.4, 0.5]])
+    three = wire.graph_layouts(3).joint_states.encode(T_NS, P3, V3)
+    with pytest.raises(wire.CdrError, match='phi_y'):
+        layout.decode_all(three)
+
+
 @pytest.mark.parametrize('data, reason', [
     (b'', 'not a little-endian'),
     (b'\x00\x00\x00\x00' + bytes(40), 'not a little-endian'),  # big endian

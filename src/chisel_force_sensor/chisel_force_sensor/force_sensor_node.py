@@ -139,8 +139,7 @@ class ForceSensorNode(Node):
         try:
             # The hand acts on the translations x y z (the first three joints).
             layout = graph_layouts(self.params.values['axes']).joint_states
-            t_ns, x_d = layout.decode(data, 'position')
-            _, v_d = layout.decode(data, 'velocity')
+            t_ns, (x_d, v_d) = layout.decode_all(data)
         except CdrError:
             self.bad_messages += 1
             return
