@@ -9,6 +9,31 @@ from .stacked_law import StackedLaw
 
 __all__ = ['ADMITTANCE_PARAMETERS', 'make_admittance_law']
 
+
+def _phase_lead(prefix, who, note):
+    """Return the specs of a phase lead's ``k``, ``alpha``, ``T`` (Eq 18), the paper's values."""
+    return (
+        ParamSpec(f'{prefix}phase_lead.gain_per_s', 3.0, f'{who} gain k [1/s]{note}.',
+                  min=0.0, min_exclusive=True, max=1000.0),
+        ParamSpec(f'{prefix}phase_lead.alpha', 1.46, f'{who} alpha (> 1).',
+                  min=1.0, min_exclusive=True, max=100.0),
+        ParamSpec(f'{prefix}phase_lead.time_constant_s', 0.42, f'{who} T [s].',
+                  min=0.0, min_exclusive=True, max=100.0),
+    )
+
+
+def _drive_model(prefix, who, time_constants_s, axes):
+    """Return the specs of the drive ``T_m``, ``K_m`` the model-following inverse assumes."""
+    return (
+        ParamSpec(f'{prefix}model_following.drive_time_constant_s', time_constants_s,
+                  f'{who}: the drive time constant T_m per axis {axes} its inverse assumes'
+                  ' [s] (paper Eq 8).', min=0.0, min_exclusive=True, max=1.0),
+        ParamSpec(f'{prefix}model_following.drive_gain', (1.0,) * len(time_constants_s),
+                  f'{who}: the drive gain K_m per axis {axes} its inverse assumes (Eq 8).',
+                  min=0.0, min_exclusive=True, max=100.0),
+    )
+
+
 ADMITTANCE_PARAMETERS = (
     *graph_parameters(
         'Control period [s].',
@@ -20,12 +45,7 @@ ADMITTANCE_PARAMETERS = (
               ' model_following: the drive inverse of the reference velocity plus a'
               ' phase lead of higher gain (docs/design.md).',
               choices=CONTROLLERS),
-    ParamSpec('phase_lead.gain_per_s', 3.0, 'Phase lead gain k [1/s] (paper Eq 18).',
-              min=0.0, min_exclusive=True, max=1000.0),
-    ParamSpec('phase_lead.alpha', 1.46, 'Phase lead alpha (> 1) (paper Eq 18).',
-              min=1.0, min_exclusive=True, max=100.0),
-    ParamSpec('phase_lead.time_constant_s', 0.42, 'Phase lead T [s] (paper Eq 18).',
-              min=0.0, min_exclusive=True, max=100.0),
+    *_phase_lead('', 'Phase lead', ' (paper Eq 18)'),
     ParamSpec('model_following.gain_per_s', 30.0,
               'Model following: phase lead gain k [1/s] (the form of Eq 18).',
               min=0.0, min_exclusive=True, max=1000.0),
@@ -33,32 +53,17 @@ ADMITTANCE_PARAMETERS = (
               min=1.0, min_exclusive=True, max=100.0),
     ParamSpec('model_following.time_constant_s', 0.42, 'Model following: phase lead T [s].',
               min=0.0, min_exclusive=True, max=100.0),
-    ParamSpec('model_following.drive_time_constant_s', (0.00493, 0.00491, 0.00576),
-              'Model following: the drive time constant T_m per axis x, y, z its inverse'
-              ' assumes [s] (paper Eq 8).', min=0.0, min_exclusive=True, max=1.0),
-    ParamSpec('model_following.drive_gain', (1.0, 1.0, 1.0),
-              'Model following: the drive gain K_m per axis its inverse assumes (Eq 8).',
-              min=0.0, min_exclusive=True, max=100.0),
+    *_drive_model('', 'Model following', (0.00493, 0.00491, 0.00576), 'x, y, z'),
     ParamSpec('velocity_limit_m_s', 0.76, 'Command limit [m/s] (device maximum 0.76).',
               min=0.0, min_exclusive=True, max=0.76),
     # The rotations phi_y, phi_z (axes: 5; docs/design.md, "Five axes"): the
     # same laws, designed for the rotational drive.
-    ParamSpec('rotation.phase_lead.gain_per_s', 3.0,
-              'Rotations: phase lead gain k [1/s] (angle error [rad] to rate [rad/s]).',
-              min=0.0, min_exclusive=True, max=1000.0),
-    ParamSpec('rotation.phase_lead.alpha', 1.46, 'Rotations: phase lead alpha (> 1).',
-              min=1.0, min_exclusive=True, max=100.0),
-    ParamSpec('rotation.phase_lead.time_constant_s', 0.42, 'Rotations: phase lead T [s].',
-              min=0.0, min_exclusive=True, max=100.0),
+    *_phase_lead('rotation.', 'Rotations: phase lead',
+                 ' (angle error [rad] to rate [rad/s])'),
     ParamSpec('rotation.model_following.gain_per_s', 30.0,
               'Rotations, model following: phase lead gain k [1/s].',
               min=0.0, min_exclusive=True, max=1000.0),
-    ParamSpec('rotation.model_following.drive_time_constant_s', (0.005, 0.005),
-              'Rotations, model following: the rotational drive time constant T_m per axis'
-              ' phi_y, phi_z its inverse assumes [s].', min=0.0, min_exclusive=True, max=1.0),
-    ParamSpec('rotation.model_following.drive_gain', (1.0, 1.0),
-              'Rotations, model following: the rotational drive gain K_m per axis.',
-              min=0.0, min_exclusive=True, max=100.0),
+    *_drive_model('rotation.', 'Rotations, model following', (0.005, 0.005), 'phi_y, phi_z'),
     ParamSpec('rotation.velocity_limit_rad_s', 20.61,
               'Rotations: command limit [rad/s] (device maximum 1181 deg/s).',
               min=0.0, min_exclusive=True, max=20.62),
