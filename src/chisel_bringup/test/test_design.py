@@ -107,12 +107,17 @@ def test_virtual_model_response_is_one_over_m_s_plus_c(config, design):
                                1.0 / (m * s + c), rtol=1e-9)
 
 
+def _exact_sweep(config, w, axes):
+    """The analytic 2 DOF response at each ``(w, axis)`` point, as a measured sweep."""
+    exact = np.array([analytic_velocity_response(config, 'two_dof', [wi], a)[0]
+                      for wi, a in zip(w, axes)])
+    return exact, check_sweep(config, FrequencyResponse('two_dof', w, axes, exact))
+
+
 def test_check_sweep_compares_each_point_on_its_own_axis(config):
     w = np.array([1.0, 10.0, 30.0])
     axes = ('x', 'y', 'z')
-    exact = np.array([analytic_velocity_response(config, 'two_dof', [wi], a)[0]
-                      for wi, a in zip(w, axes)])
-    chk = check_sweep(config, FrequencyResponse('two_dof', w, axes, exact))
+    exact, chk = _exact_sweep(config, w, axes)
     assert chk.passed
     np.testing.assert_allclose(chk.gain_error_db, 0.0, atol=1e-9)
     np.testing.assert_allclose(chk.phase_error_deg, 0.0, atol=1e-9)
@@ -342,9 +347,7 @@ def test_margins_of_the_rotational_loops_and_their_robustness(config5, axis):
 def test_check_sweep_compares_rotational_points_on_their_own_axis(config5):
     w = np.array([1.0, 1.0, 10.0])
     axes = ('y', 'phi_y', 'phi_z')
-    exact = np.array([analytic_velocity_response(config5, 'two_dof', [wi], a)[0]
-                      for wi, a in zip(w, axes)])
-    chk = check_sweep(config5, FrequencyResponse('two_dof', w, axes, exact))
+    exact, chk = _exact_sweep(config5, w, axes)
     assert chk.passed
     rot = chk.select(('phi_y', 'phi_z'))
     assert rot.measured.axes == ('phi_y', 'phi_z') and rot.passed
