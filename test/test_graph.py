@@ -242,7 +242,10 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
         computed = [c for c in rec.commands[k0:] if any(c[1])]
         return [np.max(np.abs(np.subtract(b[1], a[1]))) for a, b in zip(computed, computed[1:])
                 if abs(b[0] - a[0] - 1e-3) < 1e-4]
-    assert spin_until(test_node, lambda: len(steps()) > 30, 5.0), len(steps())
+    # A wait, not a speed figure: on a loaded box the five processes drop cycles and
+    # trip watchdogs, and 30 consecutive computed pairs may take a while (a fresh
+    # clone once had 12 after 5 s).
+    assert spin_until(test_node, lambda: len(steps()) > 30, 20.0), len(steps())
     # The operator force is small and steady here; a jump would be the whole
     # feedback term at once. Per cycle the blend moves by dt/switch_ramp_s.
     assert max(steps()) < 0.01, max(steps())
@@ -250,7 +253,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
         k0 = len(rec.commands)
         res = _set(test_node, ('admittance', 'controller'), controller)
         assert res.successful, res.reason
-        assert spin_until(test_node, lambda: len(steps()) > 30, 5.0), len(steps())
+        assert spin_until(test_node, lambda: len(steps()) > 30, 20.0), len(steps())
         # Model following's feedback (k = 30 1/s) may differ from the paper's
         # laws by several 0.1 m/s on this loaded five-process graph: blended
         # over 50 ms that is ~12 mm/s a cycle (measured once). Judged by the
