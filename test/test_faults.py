@@ -203,8 +203,13 @@ class Observer:
         before = [np.linalg.norm(v) for t, v in self.states if t <= t_kill_ns]
         v0 = before[-1]
         after = [(t, np.linalg.norm(v)) for t, v in self.states if t > t_kill_ns]
-        t10 = next(t for t, s in after if s < 0.1 * v0)
-        rest = next(t for t, s in after if s < AT_REST_M_S)
+        t10 = next((t for t, s in after if s < 0.1 * v0), None)
+        rest = next((t for t, s in after if s < AT_REST_M_S), None)
+        assert t10 is not None and rest is not None, (
+            f'the drive did not stop in what this process received: {v0:.4f} m/s at the'
+            f' kill, {len(after)} joint states after it, slowest'
+            f' {min((s for _, s in after), default=float("nan")):.4f} m/s, last'
+            f' {(after[-1][0] - t_kill_ns) * 1e-6 if after else float("nan"):.1f} ms after')
         stamps = [t_kill_ns] + [t for t, _ in after if t <= rest]
         gap = max(b - a for a, b in zip(stamps, stamps[1:]))
         return v0, (t10 - t_kill_ns) * 1e-9, (rest - t_kill_ns) * 1e-9, gap * 1e-9
