@@ -69,6 +69,8 @@ class ForceSensorNode(Node):
                          **kwargs)
         self.params = ros.ParameterHandler(self, NODE_PARAMETERS, lambda values, changed: None)
         p = self.params.values
+        # The hand acts on the translations x y z (the first three joints).
+        self._state_layout = graph_layouts(p['axes']).joint_states
         self.mode = p['timing_mode']
         self._now_ns = ros.clock_ns(self)
         self.dt_s = p['control_period_s']
@@ -137,9 +139,7 @@ class ForceSensorNode(Node):
 
     def _on_drive_state(self, data):
         try:
-            # The hand acts on the translations x y z (the first three joints).
-            layout = graph_layouts(self.params.values['axes']).joint_states
-            t_ns, (x_d, v_d) = layout.decode_all(data)
+            t_ns, (x_d, v_d) = self._state_layout.decode_all(data)
         except CdrError:
             self.bad_messages += 1
             return
