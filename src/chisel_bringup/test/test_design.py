@@ -157,6 +157,17 @@ def test_model_following_in_air_is_the_virtual_model(config, design):
     assert abs(ratio - 1.0) > 0.05
 
 
+def _zoh_drive_times_discrete_lead(dt, tm, km, k, alpha, t):
+    """``(z, P_Dx(z) C(z))`` on 200 frequencies up to Nyquist, by hand from Eq 8 and 18."""
+    w = np.logspace(-1, np.log10(np.pi / dt) - 0.01, 200)
+    z = np.exp(1j * w * dt)
+    a = np.exp(-dt / tm)
+    # x' = x + T(1-a) v + K(dt - T(1-a)) u,  v' = a v + K(1-a) u.
+    p_dx = (km * (dt - tm * (1 - a)) + tm * (1 - a) * km * (1 - a) / (z - a)) / (z - 1)
+    b = np.exp(-dt / t)
+    return z, p_dx * (k * alpha + k * (1 - alpha) * (1 - b) / (z - b))
+
+
 @pytest.mark.parametrize('controller', ['two_dof', 'model_following'])
 def test_sampled_loop_is_the_zoh_of_the_drive_times_the_discrete_lead(config, controller):
     dt = config['drive_sim']['control_period_s']
@@ -164,14 +175,8 @@ def test_sampled_loop_is_the_zoh_of_the_drive_times_the_discrete_lead(config, co
     loop = sampled_loop(config, controller, time_constant_scale=1.3, gain_scale=0.8,
                         extra_delay_s=2 * dt)
     tm, km = 1.3 * tm, 0.8 * km
-    w = np.logspace(-1, np.log10(np.pi / dt) - 0.01, 200)
-    z = np.exp(1j * w * dt)
-    a = np.exp(-dt / tm)
-    # x' = x + T(1-a) v + K(dt - T(1-a)) u,  v' = a v + K(1-a) u.
-    p_dx = (km * (dt - tm * (1 - a)) + tm * (1 - a) * km * (1 - a) / (z - a)) / (z - 1)
-    b = np.exp(-dt / t)
-    lead = k * alpha + k * (1 - alpha) * (1 - b) / (z - b)
-    expected = p_dx * lead * z**-2
+    z, p_dx_lead = _zoh_drive_times_discrete_lead(dt, tm, km, k, alpha, t)
+    expected = p_dx_lead * z**-2
     np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), expected, rtol=1e-8)
 
 
@@ -327,14 +332,9 @@ def test_rotational_sampled_loop_is_the_zoh_of_the_rotational_drive(config5_dist
     loop = sampled_loop(config5_distinct, controller, 'phi_z', time_constant_scale=0.7,
                         gain_scale=1.2, extra_delay_s=dt)
     tm, km = 0.7 * r['tm'], 1.2 * r['km']
-    w = np.logspace(-1, np.log10(np.pi / dt) - 0.01, 200)
-    z = np.exp(1j * w * dt)
-    a = np.exp(-dt / tm)
-    p_dx = (km * (dt - tm * (1 - a)) + tm * (1 - a) * km * (1 - a) / (z - a)) / (z - 1)
-    b = np.exp(-dt / t)
-    lead = k * alpha + k * (1 - alpha) * (1 - b) / (z - b)
+    z, p_dx_lead = _zoh_drive_times_discrete_lead(dt, tm, km, k, alpha, t)
     # ss2tf of the ZOH rounds to about 1e-8 near z = 1 with these numbers.
-    np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), p_dx * lead / z, rtol=1e-7)
+    np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), p_dx_lead / z, rtol=1e-7)
 
 
 @pytest.mark.parametrize('axis', ['phi_y', 'phi_z'])
