@@ -273,7 +273,10 @@ def _run_kill_restart(graph, obs, victim, nodes=None):
     obs.spin(1.5)  # every node running a while (a recorder has flushed its first chunks)
     if victim == 'recorder':
         assert obs.spin(30.0, obs.recording), 'the recorder never recorded'
-    assert obs.spin(5.0, lambda: obs.moving(0.05)), 'the chisel never reached 50 mm/s'
+    # Killed at speed: "10 % of its speed" means little near a turn of the cosine
+    # (a fresh clone once killed at 0.6 mm/s).
+    assert obs.spin(5.0, lambda: obs.states and np.linalg.norm(obs.states[-1][1]) > 0.05), \
+        'the chisel never reached 50 mm/s'
     t_kill = graph.kill(victim)
     obs.spin(1.0)
     figures = {'node': victim}
