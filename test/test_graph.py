@@ -169,7 +169,24 @@ def _get(node, name):
     return _call(node, client, GetParameters.Request(names=[name[1]])).values[0]
 
 
-def test_realtime_nodes_publish_and_faults(processes, test_node):
+# A steady operator for the five-process test: a slow 0.3 N sway in air
+# (mean zero, so the chisel stays near its start), sensor noise on. The
+# controller switches are judged on the command's steps, and a mallet blow of
+# the default scenario inside a switch's 50 ms blend is a step of the law
+# itself, not of the switch.
+STEADY_SCENARIO = '''
+scenario:
+  name: steady_sway
+  description: A slow small sway in air, for the controller-switch checks.
+  duration_s: 120.0
+  noise: {force_std_n: 0.05, torque_std_nm: 0.002, seed: 7}
+  channels:
+    fy:
+      - {type: sine, start_s: 0.0, end_s: 120.0, amplitude: 0.3, frequency_hz: 0.5}
+'''
+
+
+def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     from geometry_msgs.msg import WrenchStamped
 
     from chisel_common.messages import wrench_msg
@@ -188,8 +205,11 @@ def test_realtime_nodes_publish_and_faults(processes, test_node):
     faulty_sensor = rclpy.create_node('force_sensor', namespace='/chisel',
                                       context=test_node.context)
     nan_pub = faulty_sensor.create_publisher(WrenchStamped, topics.WRENCH, qos)
-    for node in ('virtual_model', 'admittance', 'drive_sim', 'force_sensor'):
+    steady = tmp_path / 'steady.yaml'
+    steady.write_text(STEADY_SCENARIO)
+    for node in ('virtual_model', 'admittance', 'drive_sim'):
         processes.start(node)
+    processes.start('force_sensor', overrides={'scenario_file': str(steady)})
     # 1. every executable publishes its topic (matched first, then a message).
     assert spin_until(test_node, lambda: all(heard[t] > 10 for t in topics.GRAPH_TOPICS[1:])
                       and len(rec.wrenches) > 10, 30.0), heard

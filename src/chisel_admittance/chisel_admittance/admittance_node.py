@@ -30,6 +30,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
+from chisel_common.node_log import NodeLog
 from chisel_common.sync import HaltWatch, StampJoin
 from chisel_common.wire import CdrError, graph_layouts
 
@@ -46,6 +47,7 @@ class AdmittanceNode(Node):
     def __init__(self, **kwargs):
         super().__init__('admittance', namespace=kwargs.pop('namespace', ros.NAMESPACE),
                          **kwargs)
+        self.log = NodeLog(self.get_logger())
         self.law = None
         self._watchdog_timer = None
         self.params = ros.ParameterHandler(self, ADMITTANCE_PARAMETERS, self._rebuild)
@@ -172,8 +174,7 @@ class AdmittanceNode(Node):
             return
         if self._tripped:
             self._tripped = False
-            self.get_logger().info('watchdog: inputs fresh again, the command fades in',
-                                   throttle_duration_sec=1.0)
+            self.log.info('watchdog: inputs fresh again, the command fades in', throttle_s=1.0)
         self._compute(t_ns, x_ref, ff, self._latest_state)
         self.latency.add((self._now_ns() - t_ns) * 1e-9)
 
@@ -189,8 +190,7 @@ class AdmittanceNode(Node):
         if cmd.rejected or not all(map(math.isfinite, u)):
             self.rejected_inputs += 1
             u = self._zero
-            self.get_logger().warning('non-finite controller input: command zero',
-                                      throttle_duration_sec=1.0)
+            self.log.warning('non-finite controller input: command zero', throttle_s=1.0)
         elif self._drive.longer_than(self._now_ns(),
                                      self.params.values['disengage_after_s'] * 1e9):
             # The drive applies zero: so does the command, to fade in afterwards.
@@ -211,8 +211,7 @@ class AdmittanceNode(Node):
         if not self._tripped:
             self.watchdog_trips += 1
             self._trip_reason = reason
-            self.get_logger().warning(f'watchdog: {reason}; commanding zero',
-                                      throttle_duration_sec=1.0)
+            self.log.warning(f'watchdog: {reason}; commanding zero', throttle_s=1.0)
         self._tripped = True
         self._engage.disengage()
         self._restart_lead = True
@@ -222,11 +221,10 @@ class AdmittanceNode(Node):
     def _on_drive_status(self, msg):
         following = msg.level == DiagnosticStatus.OK
         if not following and not self._drive.halted:
-            self.get_logger().warning(f'drive {msg.message}: commanding zero until it follows',
-                                      throttle_duration_sec=1.0)
+            self.log.warning(f'drive {msg.message}: commanding zero until it follows',
+                             throttle_s=1.0)
         elif following and self._drive.halted:
-            self.get_logger().info('drive follows again: the command fades in',
-                                   throttle_duration_sec=1.0)
+            self.log.info('drive follows again: the command fades in', throttle_s=1.0)
         self._drive.update(following, msg.message, self._now_ns())
 
     def _watchdog(self):

@@ -31,6 +31,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 
 from chisel_common import ros, topics
+from chisel_common.node_log import NodeLog
 from chisel_common.messages import message_class
 from chisel_common.params import ParamSpec, graph_parameters
 
@@ -81,6 +82,7 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__('recorder', namespace=kwargs.pop('namespace', ros.NAMESPACE),
                          **kwargs)
+        self.log = NodeLog(self.get_logger())
         self.params = ros.ParameterHandler(self, RECORDER_PARAMETERS, lambda v, c: None)
         p = self.params.values
         self.mode = p['timing_mode']
@@ -234,7 +236,7 @@ class RecorderNode(Node):
                 text = f'{self.writer.mcap_path}: {text}'
             self.write_error = text
         where = f' (writing {topic})' if topic else ''
-        self.get_logger().error(
+        self.log.error(
             f'recording stopped{where}: {text}; the graph keeps running; the bag holds what'
             f' was written before, finalize it with: chisel bag repair {self.writer.bag_dir}')
 

@@ -48,6 +48,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from chisel_common import topics
+from chisel_common.node_log import NodeLog
 from chisel_common.params import NAMESPACE, ParameterError
 
 __all__ = [
@@ -407,6 +408,7 @@ class PublisherGuard:
 
     def __init__(self, node, subscription, expected, recheck_s=0.01, clear_s=0.1):
         self._node = node
+        self._log = NodeLog(node.get_logger())
         self._sub = subscription
         self._topic = subscription.topic_name
         self.expected = expected
@@ -442,7 +444,7 @@ class PublisherGuard:
             if foreign != self.foreign:
                 if self.clean:
                     self.detections += 1
-                self._node.get_logger().warning(
+                self._log.warning(
                     f"{self._topic}: publisher from {', '.join(foreign)}, expected only"
                     f' {self.expected}: its messages are not used')
             self.clean = False
@@ -451,7 +453,7 @@ class PublisherGuard:
             if self._clean_since_ns is None:
                 self._clean_since_ns = now_ns
             if now_ns - self._clean_since_ns >= self._clear_ns:
-                self._node.get_logger().info(
+                self._log.info(
                     f'{self._topic}: only {self.expected} publishes again')
                 self.clean = True
                 self.foreign = ()

@@ -34,6 +34,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
+from chisel_common.node_log import NodeLog
 from chisel_common.messages import stamp_from_ns
 from chisel_common.params import ParamSpec
 from chisel_common.sync import TickSchedule
@@ -67,6 +68,7 @@ class DriveSimNode(Node):
     def __init__(self, **kwargs):
         super().__init__('drive_sim', namespace=kwargs.pop('namespace', ros.NAMESPACE),
                          **kwargs)
+        self.log = NodeLog(self.get_logger())
         self.drive = None
         self.params = ros.ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         p = self.params.values
@@ -175,10 +177,10 @@ class DriveSimNode(Node):
             hardware_id=self.get_fully_qualified_name()))
         # One line a second at most: a loaded machine may halt the drive often.
         if following:
-            self.get_logger().info(message, throttle_duration_sec=1.0)
+            self.log.info(message, throttle_s=1.0)
         else:
             self.halts += 1
-            self.get_logger().warning(message, throttle_duration_sec=1.0)
+            self.log.warning(message, throttle_s=1.0)
 
     # ---------------------------------------------------------------- realtime
     def _tick(self):

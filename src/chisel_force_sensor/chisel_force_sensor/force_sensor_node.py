@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
+from chisel_common.node_log import NodeLog
 from chisel_common.messages import ns_from_stamp
 from chisel_common.params import ParamSpec
 from chisel_common.sync import TickSchedule
@@ -67,6 +68,7 @@ class ForceSensorNode(Node):
     def __init__(self, **kwargs):
         super().__init__('force_sensor', namespace=kwargs.pop('namespace', ros.NAMESPACE),
                          **kwargs)
+        self.log = NodeLog(self.get_logger())
         self.params = ros.ParameterHandler(self, NODE_PARAMETERS, lambda values, changed: None)
         p = self.params.values
         # The hand acts on the translations x y z (the first three joints).
@@ -188,7 +190,7 @@ class ForceSensorNode(Node):
             # the schedule's deadlines.
             self.schedule.start(self._timer.current_deadline_ns(
                 self._now_ns()))
-            self.get_logger().info('realtime: sampling started')
+            self.log.info('realtime: sampling started')
         for k in self.schedule.due(self._now_ns()):
             self._publish(k, self.schedule.time_of(k))
         self.next_k = self.schedule.next_k

@@ -31,6 +31,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
+from chisel_common.node_log import NodeLog
 from chisel_common.params import ParamSpec
 from chisel_common.sync import HaltWatch, StampJoin
 from chisel_common.wire import CdrError, WrenchLayout, graph_layouts
@@ -57,6 +58,7 @@ class VirtualModelNode(Node):
     def __init__(self, **kwargs):
         super().__init__('virtual_model', namespace=kwargs.pop('namespace', ros.NAMESPACE),
                          **kwargs)
+        self.log = NodeLog(self.get_logger())
         self.model = None
         self.params = ros.ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
@@ -147,8 +149,7 @@ class VirtualModelNode(Node):
         else:
             _, v_d = self._wire.joint_states.decode(self._latest_state_data, 'velocity')
         self.model.resync(self._latest_state, v_d)
-        self.get_logger().info('the loop was broken: models held on the drive',
-                               throttle_duration_sec=1.0)
+        self.log.info('the loop was broken: models held on the drive', throttle_s=1.0)
         self._resync = False
         self.resyncs += 1
 
@@ -193,8 +194,7 @@ class VirtualModelNode(Node):
         self.pub_tissue.publish(tissue)
         self.cycles += 1
         if out.rejected:
-            self.get_logger().warning('rejected a non-finite or out-of-range wrench sample',
-                                      throttle_duration_sec=1.0)
+            self.log.warning('rejected a non-finite or out-of-range wrench sample', throttle_s=1.0)
 
     # ---------------------------------------------------------------- health
     def _health(self):
