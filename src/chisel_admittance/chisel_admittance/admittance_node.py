@@ -57,7 +57,7 @@ class AdmittanceNode(Node):
         self._now_ns = ros.clock_ns(self)
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
-        self.pub_command = self.create_publisher(JointState, topics.COMMAND, qos)
+        self.pub_command = ros.publisher(self, JointState, topics.COMMAND, qos)
         ros.subscribe(self, JointState, topics.REFERENCE, self._on_reference, sub_qos, raw=True)
         ros.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
                       raw=True)

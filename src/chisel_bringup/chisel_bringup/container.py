@@ -81,7 +81,9 @@ def main(argv=None):
     else:
         classes = node_classes()
         factories = [classes[n] for n in names]
-    return ros.run_nodes(factories, args=['container'] + ros_args, name='container')
+    # Links between the composed nodes go past DDS in realtime (ros.IntraProcess).
+    return ros.run_nodes(factories, args=['container'] + ros_args, name='container',
+                         intra_process=names)
 
 
 if __name__ == '__main__':

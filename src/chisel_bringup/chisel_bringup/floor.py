@@ -56,8 +56,8 @@ class FloorSensor(_FloorNode):
 
     def __init__(self, num_samples, period_s):
         super().__init__('force_sensor')
-        self._pub = self.create_publisher(WrenchStamped, topics.WRENCH,
-                                          ros.qos_profile('realtime'))
+        self._pub = ros.publisher(self, WrenchStamped, topics.WRENCH,
+                                  ros.qos_profile('realtime'))
         self._layout = WrenchLayout(topics.SENSOR_FRAME)
         self._schedule = TickSchedule(int(round(period_s * 1e9)))
         self._barrier = ros.GraphBarrier(
@@ -90,10 +90,10 @@ class FloorModel(_FloorNode):
     def __init__(self):
         super().__init__('virtual_model')
         qos = ros.qos_profile('realtime')
-        self._pubs = [self.create_publisher(JointState, t, qos)
+        self._pubs = [ros.publisher(self, JointState, t, qos)
                       for t in (topics.REFERENCE, topics.FEEDFORWARD, topics.TISSUE)]
         ros.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench,
-                      ros.realtime_qos(20), raw=True)
+                      ros.realtime_qos(20), raw=True, guarded=True)
         ros.subscribe(self, JointState, topics.JOINT_STATES, lambda data: None,
                       ros.qos_profile('realtime', subscription=True), raw=True)
         self.stats['cycles'] = 0
@@ -113,8 +113,8 @@ class FloorController(_FloorNode):
     def __init__(self):
         super().__init__('admittance')
         sub_qos = ros.qos_profile('realtime', subscription=True)
-        self._pub = self.create_publisher(JointState, topics.COMMAND,
-                                          ros.qos_profile('realtime'))
+        self._pub = ros.publisher(self, JointState, topics.COMMAND,
+                                  ros.qos_profile('realtime'))
         ros.subscribe(self, JointState, topics.REFERENCE, lambda data: None, sub_qos, raw=True)
         ros.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
                       raw=True)
@@ -132,10 +132,10 @@ class FloorDrive(_FloorNode):
 
     def __init__(self, period_s):
         super().__init__('drive_sim')
-        self._pub = self.create_publisher(JointState, topics.JOINT_STATES,
-                                          ros.qos_profile('realtime'))
+        self._pub = ros.publisher(self, JointState, topics.JOINT_STATES,
+                                  ros.qos_profile('realtime'))
         ros.subscribe(self, JointState, topics.COMMAND, self._on_command,
-                      ros.qos_profile('realtime', subscription=True), raw=True)
+                      ros.qos_profile('realtime', subscription=True), raw=True, guarded=True)
         self._schedule = TickSchedule(int(round(period_s * 1e9)))
         self._timer = ros.create_loop_timer(self, period_s, self._tick, order=0)
         self.applied = ros.LatencyStats()

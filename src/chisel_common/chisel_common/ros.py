@@ -33,6 +33,7 @@ QoS decision:
   a lost command or wrench is a stale cycle and a gap in the recording.
 """
 
+import collections
 import gc
 import os
 import signal
@@ -353,9 +354,12 @@ class GraphBarrier:
     def missing(self):
         """Return ``[(topic, have_pubs, want_pubs, have_subs, want_subs)]`` not yet met."""
         out = []
+        intra = _INTRA
         for topic, (pubs, subs) in self._endpoints.items():
             have_p = self._node.count_publishers(topic)
             have_s = self._node.count_subscribers(topic)
+            if intra is not None:
+                have_s += intra.hidden_subscribers(topic)
             if have_p < pubs or have_s < subs:
                 out.append((topic, have_p, pubs, have_s, subs))
         for pub in self._publishers:
@@ -756,10 +760,13 @@ class ControlLoop:
         """
         clock = self._clock_ns
         busy = 0
+        drain = _INTRA.drain if _INTRA is not None else (lambda: 0)
         while True:
             nxt = self.fire_due(clock())
             before = self.activity
+            drain()  # what the timers published to this process's subscribers
             executor.spin_once(timeout_sec=0.0)
+            drain()  # ... and what that callback published
             if self.activity != before and (nxt is not None or busy < self.IDLE_EVERY):
                 busy += 1
                 continue  # callbacks are flowing: the cycle is not done yet
@@ -775,6 +782,140 @@ class ControlLoop:
             if wait > 0.0:
                 executor.spin_once(timeout_sec=min(wait, max_wait_s))
             # else: poll (spin_once without waiting) until the deadline passes.
+
+
+class IntraProcess:
+    """Delivery of the graph's signal topics between the nodes of one process, past DDS.
+
+    rclpy has no intra-process communication. In the container every link
+    between two of its nodes was a Fast DDS intra-process delivery: inside
+    ``publish`` the reliable writer hands the sample to each local reader,
+    and the executor then calls the reader's callback through its event
+    queue. On the slow 2-core machine that machinery, twelve deliveries a
+    cycle, was about a third of the container's thread, and the thread was
+    saturated (docs/graph.md, "Intra-process delivery"). Here, as rclcpp's
+    intra-process manager does, a publisher of this process posts the
+    serialized message to the process's subscribers of its topic, and the
+    :class:`ControlLoop` calls them in order on the executor's thread: the
+    same bytes, the same callbacks, no copy through DDS.
+
+    Scope: realtime mode, raw (serialized) subscriptions, the topics in
+    :data:`chisel_common.topics.GRAPH_TOPICS` whose publishing node
+    (:data:`chisel_common.topics.PUBLISHER_NODE`) runs in this process.
+    Lock-step keeps DDS throughout (its bit-exact runs are judged against
+    the simulator). A served subscriber has no DDS reader, so DDS readers
+    elsewhere (a recorder process, a test, ``ros2 topic echo``) still get
+    every message, and the publisher skips DDS when it has none; a
+    subscriber that guards its topic against intruders (:class:`PublisherGuard`)
+    keeps a DDS reader that only counts the topic's publishers (best effort,
+    depth 1; every message on it is either this process's own copy or an
+    intruder's, neither used). :class:`GraphBarrier` counts the served
+    subscribers that have no DDS reader as present.
+
+    Parameters
+    ----------
+    local_nodes : iterable of str
+        Names of the nodes this process runs (``'force_sensor'``, ...).
+    """
+
+    def __init__(self, local_nodes):
+        local = {f'/chisel/{n}' for n in local_nodes}
+        self.topics = frozenset(t for t in topics.GRAPH_TOPICS
+                                if topics.PUBLISHER_NODE[t] in local)
+        self._subscribers = {t: [] for t in self.topics}
+        self._hidden = collections.Counter()
+        self._queue = collections.deque()
+        #: Messages delivered so far.
+        self.delivered = 0
+
+    def serves(self, node, topic):
+        """Return whether ``topic`` goes past DDS for ``node`` (realtime, published here)."""
+        return topic in self.topics and getattr(node, 'mode', None) == 'realtime'
+
+    def add_subscriber(self, topic, callback, hidden=True):
+        """Deliver ``topic`` to ``callback(data)``; ``hidden``: it has no DDS reader."""
+        self._subscribers[topic].append(callback)
+        if hidden:
+            self._hidden[topic] += 1
+
+    def hidden_subscribers(self, topic):
+        """Return how many served subscribers of ``topic`` DDS does not see."""
+        return self._hidden[topic]
+
+    def post(self, topic, data):
+        """Queue ``data`` for every subscriber of ``topic`` in this process."""
+        for callback in self._subscribers[topic]:
+            self._queue.append((callback, data))
+
+    def drain(self):
+        """Call the queued subscribers in order (and what they publish); return how many."""
+        queue = self._queue
+        n = 0
+        while queue:
+            callback, data = queue.popleft()
+            callback(data)
+            n += 1
+        self.delivered += n
+        return n
+
+
+class IntraProcessPublisher:
+    """A publisher of a served topic: posts to this process's subscribers, DDS for the rest.
+
+    Has what the nodes and :class:`GraphBarrier` use of an rclpy publisher:
+    ``publish(data)``, ``topic_name``, ``get_subscription_count()`` and
+    ``handle`` (the DDS publisher's).
+    """
+
+    def __init__(self, publisher, intra):
+        self._pub = publisher
+        self._intra = intra
+        self.topic_name = publisher.topic_name
+        self.handle = publisher.handle
+
+    def publish(self, data):
+        """Post the serialized ``data`` here; publish it to DDS if DDS has readers."""
+        self._intra.post(self.topic_name, data)
+        if self._pub.get_subscription_count():
+            self._pub.publish(data)
+
+    def get_subscription_count(self):
+        """DDS readers matched, plus this process's served subscribers without one."""
+        return self._pub.get_subscription_count() + \
+            self._intra.hidden_subscribers(self.topic_name)
+
+
+class _ServedSubscription:
+    """What a served subscriber without a DDS reader returns: its topic name."""
+
+    def __init__(self, topic):
+        self.topic_name = topic
+
+
+#: Best effort, depth 1: the DDS reader a guarded served subscriber keeps to
+#: count the topic's publishers (it matches reliable writers too).
+GUARD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def publisher(node, msg_type, topic, qos):
+    """``node.create_publisher`` of the hot path: intra-process where :class:`IntraProcess` serves.
+
+    The nodes publish serialized messages (``chisel_common.wire``) on it.
+    """
+    pub = node.create_publisher(msg_type, topic, qos)
+    if _INTRA is not None and _INTRA.serves(node, topic):
+        return IntraProcessPublisher(pub, _INTRA)
+    return pub
+
+
+_INTRA = None
+
+
+def intra_process():
+    """Return this process's :class:`IntraProcess` (None where it does not run)."""
+    return _INTRA
 
 
 _LOOP = None
@@ -798,11 +939,14 @@ def clock_ns(node):
     return time.time_ns
 
 
-def subscribe(node, msg_type, topic, callback, qos, raw=False):
+def subscribe(node, msg_type, topic, callback, qos, raw=False, guarded=False):
     """``node.create_subscription`` whose calls the process's control loop counts.
 
     The loop runs idle work only when no subscription callback is ready; a
-    callback made here tells it one ran.
+    callback made here tells it one ran. A raw subscription to a topic that
+    this process publishes is served by :class:`IntraProcess` in realtime;
+    ``guarded``: the caller guards the topic with a :class:`PublisherGuard`,
+    which needs a DDS reader to count the publishers (returned).
     """
     loop = _LOOP
     if loop is None:
@@ -811,6 +955,11 @@ def subscribe(node, msg_type, topic, callback, qos, raw=False):
     def counted(msg):
         loop.activity += 1
         callback(msg)
+    if raw and _INTRA is not None and _INTRA.serves(node, topic):
+        _INTRA.add_subscriber(topic, counted, hidden=not guarded)
+        if not guarded:
+            return _ServedSubscription(topic)
+        return node.create_subscription(msg_type, topic, lambda data: None, GUARD_QOS, raw=True)
     return node.create_subscription(msg_type, topic, counted, qos, raw=raw)
 
 
@@ -934,7 +1083,8 @@ def main(node_factory, args=None, name='node'):
     return run_nodes([node_factory], args=args, name=name)
 
 
-def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin=None):
+def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin=None,
+              intra_process=None):
     """Run several nodes in one process under one executor until SIGINT/SIGTERM.
 
     A node process (:func:`main`) runs one; the container
@@ -958,6 +1108,9 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         normal scheduling.
     before_spin : callable, optional
         ``before_spin(nodes)`` once every node is built.
+    intra_process : iterable of str, optional
+        Names of the nodes built here: links between them go past DDS in
+        realtime (:class:`IntraProcess`). ``None``: DDS for every link.
 
     Returns
     -------
@@ -966,8 +1119,9 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     """
     # rclpy's own handlers only shut the context down, which an EventsExecutor
     # never notices; Python handlers end the spin loop below instead.
-    global _LOOP
+    global _LOOP, _INTRA
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    _INTRA = IntraProcess(intra_process) if intra_process is not None else None
     _LOOP = loop = ControlLoop()
     stop = []
 
@@ -1025,6 +1179,7 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
                 node.destroy_node()
         rclpy.try_shutdown()
         _LOOP = None
+        _INTRA = None
         fatal = [n.fatal for n in nodes if getattr(n, 'fatal', None)]
         if fatal:
             # A node found at run time that it cannot go on: its one-line

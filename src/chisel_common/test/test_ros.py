@@ -172,3 +172,102 @@ def test_publisher_guard_names_a_foreign_publisher_and_clears_when_it_leaves():
         assert guard.foreign == () and guard.detections == 1
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_intra_process_serves_only_the_topics_published_here():
+    from chisel_common import topics
+    intra = ros.IntraProcess(['force_sensor', 'virtual_model'])
+    assert intra.topics == {topics.WRENCH, topics.REFERENCE, topics.FEEDFORWARD, topics.TISSUE}
+
+    class _Node:
+        def __init__(self, mode):
+            self.mode = mode
+    assert intra.serves(_Node('realtime'), topics.WRENCH)
+    assert not intra.serves(_Node('lockstep'), topics.WRENCH)  # lock-step keeps DDS
+    assert not intra.serves(_Node('realtime'), topics.COMMAND)  # its publisher is elsewhere
+    assert not intra.serves(_Node('realtime'), topics.DIAGNOSTICS)
+
+
+def test_intra_process_delivers_the_bytes_in_order_and_dds_readers_still_get_them(monkeypatch):
+    # Real rclpy nodes of one process: a served subscriber gets the published
+    # bytes from the loop's drain, in publication order, with no DDS reader;
+    # a guarded one keeps a DDS reader that only counts publishers; a reader
+    # in another context (another process, for DDS) gets every message over DDS.
+    import os
+    import random
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from chisel_common import topics
+    from chisel_common.wire import graph_layouts
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    intra = ros.IntraProcess(['drive_sim', 'virtual_model', 'admittance'])
+    loop = ros.ControlLoop()
+    monkeypatch.setattr(ros, '_INTRA', intra)
+    monkeypatch.setattr(ros, '_LOOP', loop)
+    here, there = rclpy.Context(), rclpy.Context()
+    rclpy.init(context=here)
+    rclpy.init(context=there)
+    try:
+        drive = rclpy.create_node('drive_sim', namespace='/chisel', context=here)
+        model = rclpy.create_node('virtual_model', namespace='/chisel', context=here)
+        controller = rclpy.create_node('admittance', namespace='/chisel', context=here)
+        for node in (drive, model, controller):
+            node.mode = 'realtime'
+        qos = ros.qos_profile('realtime')
+        pub = ros.publisher(drive, JointState, topics.JOINT_STATES, qos)
+        assert isinstance(pub, ros.IntraProcessPublisher)
+        got_model, got_controller = [], []
+        served = ros.subscribe(model, JointState, topics.JOINT_STATES, got_model.append, qos,
+                               raw=True)
+        assert isinstance(served, ros._ServedSubscription)
+        guarded = ros.subscribe(controller, JointState, topics.JOINT_STATES,
+                                got_controller.append, qos, raw=True, guarded=True)
+        assert model.count_subscribers(topics.JOINT_STATES) == 1  # the guard's reader only
+        layout = graph_layouts(3).joint_states
+        sent = [layout.encode(k * 1_000_000, [0.001 * k] * 3, [0.0] * 3) for k in range(5)]
+
+        def settle(condition, spin=None):
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline and not condition():
+                if spin is not None:
+                    spin.spin_once(timeout_sec=0.01)
+                else:
+                    time.sleep(0.01)
+            return condition()
+        # The guard's DDS reader sees the publisher (the intruder check's count).
+        assert settle(lambda: guarded.get_publisher_count() == 1)
+        before = loop.activity
+        for data in sent[:2]:
+            pub.publish(data)
+        assert got_model == [] and got_controller == []  # delivered by the loop, not inside
+        assert intra.drain() == 4
+        assert got_model == sent[:2] and got_controller == sent[:2]
+        assert loop.activity == before + 4
+        # The barrier counts the served subscriber without a DDS reader.
+        assert intra.hidden_subscribers(topics.JOINT_STATES) == 1
+        assert pub.get_subscription_count() == 2
+        # A reader elsewhere: every later message reaches it over DDS.
+        outside = rclpy.create_node('observer', context=there)
+        heard = []
+        outside.create_subscription(JointState, topics.JOINT_STATES,
+                                    lambda m: heard.append(bytes(m)), qos, raw=True)
+        executor = SingleThreadedExecutor(context=there)
+        executor.add_node(outside)
+        assert settle(lambda: pub.get_subscription_count() == 3)
+        # Reliable, volatile: published once the reader is matched, it arrives.
+        time.sleep(0.2)
+        for data in sent[2:]:
+            pub.publish(data)
+        assert settle(lambda: len(heard) == 3, executor)
+        assert heard == sent[2:]
+        intra.drain()
+        assert got_model == sent and got_controller == sent
+        executor.shutdown()
+    finally:
+        rclpy.try_shutdown(context=here)
+        rclpy.try_shutdown(context=there)

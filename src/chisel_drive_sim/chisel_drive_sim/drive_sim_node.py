@@ -79,9 +79,9 @@ class DriveSimNode(Node):
         self._wire = graph_layouts(p['axes'])
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
-        self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, qos)
+        self.pub_state = ros.publisher(self, JointState, topics.JOINT_STATES, qos)
         self.sub_cmd = ros.subscribe(self, JointState, topics.COMMAND, self._on_command,
-                                     sub_qos, raw=True)
+                                     sub_qos, raw=True, guarded=True)
         self.k = 0
         self.steps = 0
         self.rejected_commands = 0

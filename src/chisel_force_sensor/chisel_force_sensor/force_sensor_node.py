@@ -94,7 +94,7 @@ class ForceSensorNode(Node):
             raise ros.StartupError(f'force_sensor: {exc}') from None
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
-        self.pub = self.create_publisher(WrenchStamped, topics.WRENCH, qos)
+        self.pub = ros.publisher(self, WrenchStamped, topics.WRENCH, qos)
         self.next_k = 0
         self.started = False
         self.schedule = TickSchedule(self.dt_ns)

@@ -68,15 +68,15 @@ class VirtualModelNode(Node):
         self._now_ns = ros.clock_ns(self)
         qos = ros.qos_profile(self.mode)
         sub_qos = ros.qos_profile(self.mode, subscription=True)
-        self.pub_reference = self.create_publisher(JointState, topics.REFERENCE, qos)
-        self.pub_feedforward = self.create_publisher(JointState, topics.FEEDFORWARD, qos)
-        self.pub_tissue = self.create_publisher(JointState, topics.TISSUE, qos)
+        self.pub_reference = ros.publisher(self, JointState, topics.REFERENCE, qos)
+        self.pub_feedforward = ros.publisher(self, JointState, topics.FEEDFORWARD, qos)
+        self.pub_tissue = ros.publisher(self, JointState, topics.TISSUE, qos)
         # Every wrench sample counts (a mallet blow lasts two samples): in
         # realtime the wrench keeps a 20-sample history, the drive state only
         # the newest.
         wrench_qos = qos if self.mode == 'lockstep' else ros.realtime_qos(20)
         sub_wrench = ros.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench,
-                                   wrench_qos, raw=True)
+                                   wrench_qos, raw=True, guarded=True)
         ros.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos, raw=True)
         self.cycles = 0
         self.stale_cycles = 0
