@@ -9,8 +9,10 @@ SCHED_FIFO with memory locked where the OS permits (one log line says what was
 set; ``CHISEL_RT_PRIORITY=0`` turns it off).
 
 Why (docs/graph.md, "Deployment shapes"): on two cores each 1 kHz link between
-processes costs about a third of a core before any computation; in one process
-the links are Fast DDS intra-process deliveries.
+processes costs about a third of a core before any computation. In one process
+the links between the composed nodes go past DDS in realtime
+(``chisel_common.ros.IntraProcess``, docs/graph.md "Intra-process delivery") and
+are Fast DDS intra-process deliveries in lock-step.
 """
 
 import argparse
@@ -50,6 +52,10 @@ def _parse(argv):
                         ' computation, chisel_bringup.floor) for S seconds')
     parser.add_argument('--period', type=float, default=0.001, metavar='S',
                         help='control period of the floor (default %(default)s s)')
+    parser.add_argument('--intra-process', choices=('on', 'off'), default='on',
+                        help='realtime: links between the composed nodes past DDS'
+                        ' (default %(default)s; off: every link over DDS, as when the'
+                        ' graph spans hosts, docs/graph.md "Intra-process delivery")')
     own, ros_args = argv, []
     if '--ros-args' in argv:
         i = argv.index('--ros-args')
@@ -62,7 +68,8 @@ def _parse(argv):
                     f' {", ".join(NODE_NAMES)}, got {args.nodes!r}\n')
     if not 1e-5 <= args.period <= 0.1:
         parser.exit(2, f'container: --period: must be in [1e-05, 0.1] s, got {args.period}\n')
-    return [n for n in NODE_NAMES if n in names], (args.floor, args.period), ros_args
+    return ([n for n in NODE_NAMES if n in names], (args.floor, args.period),
+            args.intra_process == 'on', ros_args)
 
 
 def main(argv=None):
@@ -70,7 +77,7 @@ def main(argv=None):
     from chisel_common import ros
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    names, (floor_s, period_s), ros_args = _parse(argv)
+    names, (floor_s, period_s), intra, ros_args = _parse(argv)
     if floor_s is not None:
         from .floor import FLOOR_NODES, floor_factories
         if 'recorder' in names:
@@ -83,7 +90,7 @@ def main(argv=None):
         factories = [classes[n] for n in names]
     # Links between the composed nodes go past DDS in realtime (ros.IntraProcess).
     return ros.run_nodes(factories, args=['container'] + ros_args, name='container',
-                         intra_process=names)
+                         intra_process=names if intra else None)
 
 
 if __name__ == '__main__':

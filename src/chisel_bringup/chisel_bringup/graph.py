@@ -315,6 +315,10 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         for name, nodes in launches:
             if name in ('container',) + tuple(SIDE_NAMES.values()):
                 args = [executable('chisel_bringup', 'container'), '--nodes', ','.join(nodes)]
+                if netns is not None:
+                    # A start barrier on one host cannot see the other host's
+                    # intra-process subscribers: every link over DDS.
+                    args += ['--intra-process', 'off']
             else:
                 package, exe, _ = next(entry for entry in NODES if entry[2] == name)
                 args = [executable(package, exe)]
@@ -461,6 +465,7 @@ def run_floor(duration_s, out_dir, *, period_s=0.001, env=None, timeout_s=60.0, 
                     '--period', f'{period_s:g}', '--nodes', ','.join(nodes)]
             proc_env = env
             if netns is not None:
+                args += ['--intra-process', 'off']  # as run_graph's sides
                 args = netns.command(side, args)
                 proc_env = two_host_env(env, netns.addresses[netns.peer(side)])
             with open(logs[side], 'w') as log:
