@@ -691,23 +691,30 @@ class ControlLoop:
     Idle work (the recorder's disk writes) runs on the same thread when no
     subscription callback is ready, and stops before the next deadline: no
     second Python thread competes for the GIL with the control loop. The
-    thread wakes :attr:`WAKE_EARLY_NS` before a deadline and polls until it.
+    thread may wake :attr:`WAKE_EARLY_NS` before a deadline and poll until it.
     """
 
     #: Idle work stops this long before the next timer deadline [ns].
     IDLE_MARGIN_NS = 100_000
     #: The thread sleeps until this long before a deadline, then polls the
-    #: executor until the deadline [ns]: a halted virtual CPU wakes 60-100 us
-    #: late (measured), polling the last 150 us costs < 15 % of a core at 1 kHz
-    #: and halved the floor's median latency (docs/results.md).
-    WAKE_EARLY_NS = 150_000
+    #: executor until the deadline [ns] (``CHISEL_WAKE_EARLY_US``; default 0,
+    #: no polling). Polling the last 150 us once halved the floor's median
+    #: latency, before the CPU wake-up latency request; on the slower machine
+    #: of 2026-12-17, with intra-process delivery, it cost the realtime graph
+    #: 0.25 core that its other work and the DDS threads needed: without it
+    #: p50 0.52 -> 0.37 ms, p99 2.27 -> 1.00 ms, stale cycles 1.6 -> 0.2 %
+    #: (docs/results.md, "A slower machine").
+    WAKE_EARLY_NS = 0
     #: Without timers (lock-step), idle work gets this slice [ns] ...
     IDLE_SLICE_NS = 2_000_000
     #: ... at the latest after this many callbacks in a row.
     IDLE_EVERY = 100
 
-    def __init__(self, clock_ns=time.time_ns):
+    def __init__(self, clock_ns=time.time_ns, wake_early_ns=None):
         self._clock_ns = clock_ns
+        if wake_early_ns is None:
+            wake_early_ns = wake_early_from_env()
+        self.wake_early_ns = int(wake_early_ns)
         self._timers = []
         self._idle = []
         #: Subscription callbacks run so far (see :func:`subscribe`).
@@ -778,7 +785,7 @@ class ControlLoop:
                     continue
             if not running():
                 return
-            wait = max_wait_s if nxt is None else (nxt - clock() - self.WAKE_EARLY_NS) * 1e-9
+            wait = max_wait_s if nxt is None else (nxt - clock() - self.wake_early_ns) * 1e-9
             if wait > 0.0:
                 executor.spin_once(timeout_sec=min(wait, max_wait_s))
             # else: poll (spin_once without waiting) until the deadline passes.
@@ -916,6 +923,27 @@ _INTRA = None
 def intra_process():
     """Return this process's :class:`IntraProcess` (None where it does not run)."""
     return _INTRA
+
+
+def wake_early_from_env():
+    """Return ``CHISEL_WAKE_EARLY_US`` in ns (unset: :attr:`ControlLoop.WAKE_EARLY_NS`).
+
+    Raises
+    ------
+    StartupError
+        If it is not a number of microseconds in [0, 1000].
+    """
+    text = os.environ.get('CHISEL_WAKE_EARLY_US')
+    if text is None:
+        return ControlLoop.WAKE_EARLY_NS
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 1000.0:
+        raise StartupError(f'CHISEL_WAKE_EARLY_US must be microseconds in [0, 1000],'
+                           f' got {text!r}')
+    return int(value * 1000)
 
 
 _LOOP = None
@@ -1120,9 +1148,14 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     # rclpy's own handlers only shut the context down, which an EventsExecutor
     # never notices; Python handlers end the spin loop below instead.
     global _LOOP, _INTRA
+    try:
+        loop = ControlLoop()
+    except StartupError as exc:
+        print(str(exc), file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     _INTRA = IntraProcess(intra_process) if intra_process is not None else None
-    _LOOP = loop = ControlLoop()
+    _LOOP = loop
     stop = []
 
     def request_stop(signum, frame):

@@ -92,15 +92,26 @@ def test_control_loop_runs_idle_work_before_the_deadline_only():
 
 def test_control_loop_sleeps_until_just_before_the_deadline():
     clock = [100_000]
-    loop = ros.ControlLoop(clock_ns=lambda: clock[0])
+    loop = ros.ControlLoop(clock_ns=lambda: clock[0], wake_early_ns=150_000)
     fired = []
     loop.create_timer(0.001, lambda: fired.append(clock[0]))
     executor = _Executor(clock)
     loop.spin(executor, lambda: len(fired) < 3)
     sleeps = [w for w in executor.waits if w > 0.0]
-    # Each sleep ends WAKE_EARLY_NS before a deadline; the rest is polling.
-    assert sleeps and max(sleeps) <= (1_000_000 - ros.ControlLoop.WAKE_EARLY_NS) * 1e-9
+    # Each sleep ends 150 us before a deadline; the rest is polling.
+    assert sleeps and max(sleeps) <= (1_000_000 - 150_000) * 1e-9
     assert all(t % 1_000_000 < 20_000 for t in fired)  # fired within a poll of it
+
+
+def test_wake_early_comes_from_the_environment(monkeypatch):
+    monkeypatch.delenv('CHISEL_WAKE_EARLY_US', raising=False)
+    assert ros.ControlLoop().wake_early_ns == ros.ControlLoop.WAKE_EARLY_NS == 0
+    monkeypatch.setenv('CHISEL_WAKE_EARLY_US', '150')
+    assert ros.ControlLoop().wake_early_ns == 150_000
+    for bad in ('-1', 'soon', '5000'):
+        monkeypatch.setenv('CHISEL_WAKE_EARLY_US', bad)
+        with pytest.raises(ros.StartupError, match='CHISEL_WAKE_EARLY_US'):
+            ros.ControlLoop()
 
 
 def test_loop_timer_period_can_change():
