@@ -702,8 +702,8 @@ class ControlLoop:
     #: latency, before the CPU wake-up latency request; on the slower machine
     #: of 2026-12-17, with intra-process delivery, it cost the realtime graph
     #: 0.25 core that its other work and the DDS threads needed: without it
-    #: p50 0.52 -> 0.37 ms, p99 2.27 -> 1.00 ms, stale cycles 1.6 -> 0.2 %
-    #: (docs/results.md, "A slower machine").
+    #: p50 0.52 -> 0.38 ms, p99 2.27 -> 1.29 ms, stale cycles 1.6 -> 0.44 %
+    #: (``chisel bench``, medians of 3; docs/results.md, "A slower machine").
     WAKE_EARLY_NS = 0
     #: Without timers (lock-step), idle work gets this slice [ns] ...
     IDLE_SLICE_NS = 2_000_000
