@@ -58,7 +58,8 @@ __all__ = [
     'parse_endpoints', 'format_endpoints', 'GraphBarrier', 'PublisherGuard', 'status_qos',
     'LatencyStats', 'Diagnostics',
     'make_executor', 'realtime_scheduling', 'ControlLoop', 'LoopTimer', 'create_loop_timer',
-    'control_loop', 'subscribe', 'run_nodes', 'main',
+    'control_loop', 'subscribe', 'run_nodes', 'main', 'IntraProcess', 'IntraProcessPublisher',
+    'GUARD_QOS', 'publisher', 'wake_early_from_env',
 ]
 
 _FLOAT_MAX = sys.float_info.max
@@ -918,11 +919,6 @@ def publisher(node, msg_type, topic, qos):
 
 
 _INTRA = None
-
-
-def intra_process():
-    """Return this process's :class:`IntraProcess` (None where it does not run)."""
-    return _INTRA
 
 
 def wake_early_from_env():
