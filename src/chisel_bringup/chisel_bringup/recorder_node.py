@@ -31,8 +31,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 
 from chisel_common import ros, topics
-from chisel_common.node_log import NodeLog
 from chisel_common.messages import message_class
+from chisel_common.node_log import NodeLog
 from chisel_common.params import ParamSpec, graph_parameters
 
 from .bag import DEFAULT_CHUNK_SIZE, BagWriter

@@ -833,8 +833,6 @@ class IntraProcess:
         self._subscribers = {t: [] for t in self.topics}
         self._hidden = collections.Counter()
         self._queue = collections.deque()
-        #: Messages delivered so far.
-        self.delivered = 0
 
     def serves(self, node, topic):
         """Return whether ``topic`` goes past DDS for ``node`` (realtime, published here)."""
@@ -863,7 +861,6 @@ class IntraProcess:
             callback, data = queue.popleft()
             callback(data)
             n += 1
-        self.delivered += n
         return n
 
 

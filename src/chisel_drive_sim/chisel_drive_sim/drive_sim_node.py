@@ -34,8 +34,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.node_log import NodeLog
 from chisel_common.messages import stamp_from_ns
+from chisel_common.node_log import NodeLog
 from chisel_common.params import ParamSpec
 from chisel_common.sync import TickSchedule
 from chisel_common.wire import CdrError, graph_layouts

@@ -27,8 +27,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from chisel_common import ros, topics
-from chisel_common.node_log import NodeLog
 from chisel_common.messages import ns_from_stamp
+from chisel_common.node_log import NodeLog
 from chisel_common.params import ParamSpec
 from chisel_common.sync import TickSchedule
 from chisel_common.wire import CdrError, WrenchLayout, graph_layouts
