@@ -3,15 +3,16 @@
 Used by :class:`~chisel_analysis.simulator.Simulation` when its drive is ideal
 and numba is available (docs/design.md, *Compiled cores*). Scripted samples
 (or an open-loop operator's) without a sensor model run the whole loop
-compiled; a closed-loop operator (and the sensor model) stays Python and is
-called once per cycle between compiled cycles.
+compiled; so does a hand operator (:mod:`chisel_analysis.compiled_hand`); another
+closed-loop operator, and the sensor model, stay Python and are called once per
+cycle between compiled cycles.
 """
 
 import numpy as np
 
 from chisel_force_sensor.operator import ScriptedOperator
 
-from . import compiled
+from . import compiled, compiled_hand
 from .run_data import RunData
 
 __all__ = ['run_compiled']
@@ -59,6 +60,12 @@ def run_compiled(sim, samples, operator, n, start_ns=0, disturbance=None):
         operator = None
     if operator is None and sensor is None:
         loop(np.ascontiguousarray(samples, dtype=float), dist, *args, out)
+    elif sensor is None and compiled_hand.supports(operator):
+        # The hand operator in the compiled loop (chisel_analysis.compiled_hand).
+        loop_hand = compiled_hand.ensure_compiled()
+        h = compiled_hand.pack_hand(operator, n, dt_s)
+        loop_hand(h.open, h.x_int, h.v_int, h.hp, h.mp, h.blow_t, h.blow_v, h.state, dt_s,
+                  dist, *args, out)
     else:
         x, v = p.vec[4], p.vec[5]
         for k in range(n):

@@ -102,7 +102,12 @@ def test_walls_and_clipped_torque_are_reached():
 @pytest.mark.parametrize('controller', CONTROLLERS)
 def test_hand_operator_in_the_loop_equals_python(controller, axes):
     path = SCENARIOS / 'hand_default.yaml'
-    fast, reference = both(config_for(controller, axes), lambda: load_operator(path, DT))
+    operator = load_operator(path, DT)
+    fast = Simulation(config_for(controller, axes)).run(operator)
+    # The hand ran inside the compiled loop: the Python operator sampled nothing.
+    assert operator._next_k == 0
+    reference = Simulation(config_for(controller, axes), compiled=False).run(
+        load_operator(path, DT))
     assert_runs_equal(fast, reference)
 
 

@@ -4,13 +4,19 @@ Every linear block of the force display (drive, low-pass filter, virtual model,
 phase lead) is advanced as ``s[k+1] = Phi @ s[k] + Gamma @ u[k]`` where ``(Phi,
 Gamma)`` is the exact ZOH equivalent of ``ds/dt = A s + B u`` (docs/design.md,
 "Discretization and the cycle"). The matrix exponential is SciPy's
-(``scipy.linalg.expm``, Pade approximation with scaling and squaring).
+(``scipy.linalg.expm``, Pade approximation with scaling and squaring), computed
+once per ``(A, B, dt)`` in a process and reused.
 """
 
 import numpy as np
 from scipy.linalg import expm
 
 __all__ = ['zoh_discretize', 'first_order_zoh']
+
+# The exponentials already computed, by (A, B, dt): every core built from the
+# same parameters (an evaluation builds thousands) reuses them; callers get copies.
+_EXPM_CACHE = {}
+_EXPM_CACHE_SIZE = 512
 
 
 def zoh_discretize(a, b, dt_s):
@@ -45,12 +51,18 @@ def zoh_discretize(a, b, dt_s):
         raise ValueError(f'zoh_discretize: b must have {n} rows, got {b.shape[0]}')
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise ValueError('zoh_discretize: a and b must be finite')
-    # Van Loan: exp([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]].
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = a
-    block[:n, n:] = b
-    e = expm(block * dt_s)
-    return e[:n, :n], e[:n, n:]
+    key = (a.tobytes(), b.tobytes(), n, m, float(dt_s))
+    e = _EXPM_CACHE.get(key)
+    if e is None:
+        # Van Loan: exp([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]].
+        block = np.zeros((n + m, n + m))
+        block[:n, :n] = a
+        block[:n, n:] = b
+        e = expm(block * dt_s)
+        if len(_EXPM_CACHE) >= _EXPM_CACHE_SIZE:
+            _EXPM_CACHE.pop(next(iter(_EXPM_CACHE)))
+        _EXPM_CACHE[key] = e
+    return e[:n, :n].copy(), e[:n, n:].copy()
 
 
 def first_order_zoh(time_constant_s, dt_s):

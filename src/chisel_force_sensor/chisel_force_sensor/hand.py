@@ -30,6 +30,8 @@ from bisect import bisect_right
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 __all__ = ['AXES', 'HandImpedance', 'Waypoint', 'IntendedMotion', 'MalletBlow', 'Mallet',
            'min_jerk']
 
@@ -121,6 +123,37 @@ class IntendedMotion:
             return a.position_m + span * s, span / duration
         p, dp = min_jerk(s)
         return a.position_m + span * p, span * dp / duration
+
+    def evaluate_many(self, i, t):
+        """Return ``(positions, velocities)`` on axis ``i`` at the times ``t`` [s].
+
+        Element ``j`` is :meth:`evaluate` ``(i, t[j])`` bit for bit: the same
+        operations in the same order, on arrays (``numpy.searchsorted`` with
+        ``side='right'`` is ``bisect_right``).
+        """
+        points = self._axes[i]
+        t = np.asarray(t, dtype=np.float64)
+        j = np.searchsorted(np.asarray(self._times[i]), t, side='right')
+        pos = np.empty(t.shape)
+        vel = np.zeros(t.shape)
+        pos[j == 0] = points[0].position_m
+        pos[j == len(points)] = points[-1].position_m
+        for m in range(1, len(points)):
+            inside = j == m
+            if not inside.any():
+                continue
+            a, b = points[m - 1], points[m]
+            duration = b.time_s - a.time_s
+            s = (t[inside] - a.time_s) / duration
+            span = b.position_m - a.position_m
+            if b.shape == 'linear':
+                pos[inside] = a.position_m + span * s
+                vel[inside] = span / duration
+                continue
+            p, dp = min_jerk(s)
+            pos[inside] = a.position_m + span * p
+            vel[inside] = span * dp / duration
+        return pos, vel
 
 
 class MalletBlow(NamedTuple):

@@ -93,6 +93,18 @@ def test_min_jerk_intent():
     assert min_jerk(0.0) == (0.0, 0.0) and min_jerk(1.0) == pytest.approx((1.0, 0.0))
 
 
+def test_intent_on_arrays_is_the_scalar_evaluation_bit_for_bit():
+    intent = IntendedMotion({'y': [Waypoint(0.3, -0.02), Waypoint(1.0, 0.0),
+                                   Waypoint(1.4, 0.004, 'linear'), Waypoint(2.0, 0.003)],
+                             'x': [Waypoint(0.5, 0.01)]})
+    # Before, at and after every waypoint, and at the sample instants k dt.
+    t = np.concatenate([np.arange(2500) * 0.001, [0.3, 1.0, 1.4, 2.0, -1.0, 9.0]])
+    for i in (0, 1):
+        p, v = intent.evaluate_many(i, t)
+        expected = np.array([intent.evaluate(i, float(tj)) for tj in t])
+        assert np.array_equal(p, expected[:, 0]) and np.array_equal(v, expected[:, 1])
+
+
 def _hand_doc(**sections):
     body = {'name': 'h', 'duration_s': 1.0,
             'hand': {'stiffness_n_m': 300.0, 'damping_ns_m': [8.0, 10.0, 8.0],
