@@ -36,3 +36,17 @@ def test_held_input_response_of_integrator_is_running_sum():
     y = held_input_response(lambda t: t, u, 0.1)
     np.testing.assert_allclose(y, 0.1 * np.concatenate([[0.0], np.cumsum(u)[:-1]]),
                                rtol=1e-14, atol=1e-16)
+
+
+def test_a_repeated_discretization_is_the_same_and_callers_cannot_change_it():
+    a = np.array([[0.0, 1.0], [-4.0, -0.4]])
+    b = np.array([[0.0], [1.0]])
+    phi, gamma = zoh_discretize(a, b, 1e-3)
+    expected_phi, expected_gamma = phi.copy(), gamma.copy()
+    phi[:] = 0.0            # a caller scribbling on its result
+    gamma[:] = 0.0
+    again_phi, again_gamma = zoh_discretize(a.copy(), b.copy(), 1e-3)
+    assert np.array_equal(again_phi, expected_phi)
+    assert np.array_equal(again_gamma, expected_gamma)
+    other, _ = zoh_discretize(a, b, 2e-3)   # another period is another exponential
+    assert not np.array_equal(other, expected_phi)
