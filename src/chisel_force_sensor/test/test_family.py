@@ -46,7 +46,8 @@ def test_random_sampler_is_deterministic_with_its_seed():
         assert params['blow_count'] in (2, 3, 4)
 
 
-@pytest.mark.parametrize('name, count', [('hand_grid', 24), ('hand_random', 32)])
+@pytest.mark.parametrize('name, count', [('hand_grid', 24), ('hand_random', 32),
+                                         ('hand_random_1000', 1000)])
 def test_shipped_families_expand_to_plain_scenarios(tmp_path, name, count):
     members = load_family(FAMILIES / f'{name}.yaml').members()
     assert len(members) == count >= 24
