@@ -51,6 +51,7 @@
       advance_offset_m: -3.81e-4
     situation:                     # Eq 14 (docs/design.md, "Contact without chatter")
       exit_lookahead_s: 0.02       # tau: a drive moving out is judged at x_d + tau v_d; 0: as printed
+      model_contact: true          # the reference is also in contact while itself in the tissue; false: as printed
     workspace:                     # walls 5 mm before the drive's hard stops (docs/design.md)
       walls: true
       min_m: [-0.14, -0.14, -0.14]

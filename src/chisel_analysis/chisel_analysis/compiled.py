@@ -51,7 +51,8 @@ _PAX = ('lp_a', 'lp_b', 'input_limit', 'cmd_limit', 'lead_direct', 'lead_lag', '
 P = {name: i for i, name in enumerate(_PAX)}
 # Scalar parameters ``psc``.
 _PSC = ('axis', 'dt', 'dead_band', 'hysteresis', 'width', 'slope', 'offset', 'tolerance',
-        'lookahead', 'torque_limit', 'w2', 'wc', 'wm', 'has_mf', 'num_translations')
+        'lookahead', 'torque_limit', 'w2', 'wc', 'wm', 'has_mf', 'num_translations',
+        'model_contact')
 S = {name: i for i, name in enumerate(_PSC)}
 
 
@@ -191,6 +192,7 @@ def pack(sim):
     psc[S['width']], psc[S['slope']] = obj.width_m, obj.advance_slope_m_per_n
     psc[S['offset']], psc[S['tolerance']] = obj.advance_offset_m, obj.contact_tolerance_m
     psc[S['lookahead']] = obj.exit_lookahead_s
+    psc[S['model_contact']] = float(obj.model_contact)
     psc[S['torque_limit']] = model.rotation.torque_limit_nm if model.rotation else 0.0
     psc[S['w2']], psc[S['wc']], psc[S['wm']] = laws[0].weights
     psc[S['has_mf']] = float(all(g.mf_lead is not None for g in laws))
@@ -291,7 +293,13 @@ def _cycle(sample, dist, ms, vec, sc, coef, pax, psc, columns, out):
         for i in range(nt, a):
             mask[i] = contact
             anchor[i] = vec[6, i]
-    _advance_models(ms, coef, pax, 0, 0, a, force, mask, anchor)
+    # SupportedObject.model_in_contact: the reference also by its own position.
+    ref_mask = mask.copy()
+    x_ref_ax = ms[0, ax]
+    if (psc[15] != 0.0 and sc[3] == 0.0 and vec[0, ax] > 0.0 and sc[2] <= x_ref_ax
+            and x_ref_ax <= width and 0.0 <= sc[2] <= width):
+        ref_mask[ax] = True
+    _advance_models(ms, coef, pax, 0, 0, a, force, ref_mask, anchor)
     _advance_models(ms, coef, pax, 1, 0, a, f_v, mask, anchor)
     _advance_models(ms, coef, pax, 2, 0, a, f_v, mask, anchor)
     for i in range(a):

@@ -3,8 +3,9 @@
 docs/design.md, *Contact without chatter*: judged on the drive's x_d alone
 (the printed Eq 14, ``situation.exit_lookahead_s: 0``) the 2 DOF drive bounces
 about the tissue surface while the operator holds the chisel on it with 0.2 N;
-with the default lookahead it rests, under every controller, with and without
-loop delay. The hold is judged from 100 ms after the 0.2 N hold begins (4.2 s)
+with the default lookahead and the reference's own contact
+(``situation.model_contact``) it rests, under every controller, with up to
+3 ms of loop delay. The hold is judged from 100 ms after the 0.2 N hold begins (4.2 s)
 to the first blow (4.6 s), on the drive's own position (not the delayed
 measurement the loop sees). The loop delay is the drive's own
 (``delay.measurement_s``, ``delay.command_s``: docs/design.md, *The device model*).
@@ -39,8 +40,9 @@ def _run(wrench, controller, *, axes=3, delay=(0, 0), lookahead_s=None, until_s=
     overrides = {'admittance': {'controller': controller},
                  'drive_sim': {'delay.measurement_s': delay[0] * DT,
                                'delay.command_s': delay[1] * DT}}
-    if lookahead_s is not None:
-        overrides['virtual_model'] = {'situation.exit_lookahead_s': lookahead_s}
+    if lookahead_s is not None:   # the printed Eq 14 (0) or another lookahead, Eq 14 alone
+        overrides['virtual_model'] = {'situation.exit_lookahead_s': lookahead_s,
+                                      'situation.model_contact': False}
     sim = Simulation(load_config(CONFIG, overrides, axes=axes))
     positions = [sim.drive.true_position.copy()]   # at t_0, then after each step
     samples = wrench if until_s is None else wrench[:int(round(until_s / DT))]
@@ -56,7 +58,8 @@ def _hold_peak_to_peak_m(run, positions):
 
 
 @pytest.mark.parametrize('controller', CONTROLLERS)
-@pytest.mark.parametrize('delay', [(0, 0), (1, 0), (1, 1)], ids=['0ms', '1ms', '2ms'])
+@pytest.mark.parametrize('delay', [(0, 0), (1, 0), (1, 1), (2, 1)],
+                         ids=['0ms', '1ms', '2ms', '3ms'])
 def test_a_light_hold_rests_on_the_tissue(wrench, controller, delay):
     run, y = _run(wrench, controller, delay=delay, until_s=HOLD[1])
     t = run.time_s
@@ -92,3 +95,32 @@ def test_the_tissue_still_splits_with_loop_delay(wrench, controller):
     events = analyze(_run(wrench, controller, delay=(1, 1))[0]).events
     assert [b['advance_m'] > 0.0 for b in events.blows] == [True, True, True]
     assert events.split_s is not None and events.split_s >= events.blows[2]['end_s']
+
+
+def test_the_reference_own_contact_brings_the_3ms_hold_below_5um(wrench):
+    # With Eq 14 on the drive alone the reference switches on with its spring
+    # compressed; the 3 ms hold then moves 5.6 um (docs/results.md).
+    delay = (2, 1)
+
+    def hold(model_contact):
+        overrides = {'admittance': {'controller': 'two_dof'},
+                     'virtual_model': {'situation.model_contact': model_contact},
+                     'drive_sim': {'delay.measurement_s': delay[0] * DT,
+                                   'delay.command_s': delay[1] * DT}}
+        sim = Simulation(load_config(CONFIG, overrides))
+        positions = [sim.drive.true_position.copy()]
+        run = sim.run(wrench[:int(round(HOLD[1] / DT))], on_cycle=lambda t_ns, m:
+                      positions.append(sim.drive.true_position.copy()))
+        return _hold_peak_to_peak_m(run, np.array(positions[:-1]))
+
+    assert hold(True) < 5e-6 < hold(False)
+
+
+def test_the_held_reference_rests_at_the_static_compression_of_the_tissue(wrench):
+    # Held with 0.2 N on the tissue, the reference (which now feels the tissue by
+    # its own position) rests at z + F / k (Table 1's contact spring); judged on
+    # the drive alone it sank micrometres deeper in every air episode.
+    run, _ = _run(wrench, 'two_dof', until_s=HOLD[1])
+    hold = (run.time_s >= HOLD[0]) & (run.time_s < HOLD[1])
+    rest = 0.2 / load_config(CONFIG)['virtual_model']['contact.stiffness_n_m']
+    assert np.max(np.abs(run.reference_position_m[hold, Y] - rest)) < 0.1 * rest

@@ -178,6 +178,13 @@ class ChiselingModel:
         self.last_force = f
         return list(f), False
 
+    def _model_mask(self, contact, filtered_force_n, model_position_m):
+        """Return the reference model's contact mask (``SupportedObject.model_in_contact``)."""
+        mask = [False] * self._num_translations
+        mask[self.chiseling_axis] = self.supported_object.model_in_contact(
+            contact, filtered_force_n, model_position_m)
+        return mask
+
     def step(self, force_n, drive_position_m):
         """Run steps 3-6 of cycle k for the model; return its :class:`ModelOutput`.
 
@@ -223,7 +230,7 @@ class ChiselingModel:
             feedforward_position_m=np.array(fx), feedforward_velocity_m_s=np.array(fv),
             proper_feedforward_position_m=np.array(px),
             proper_feedforward_velocity_m_s=np.array(pv))
-        ref.advance(f, contact_mask, z)
+        ref.advance(f, self._model_mask(contact, f_v[ax], ref.x[ax]), z)
         ff.advance(f_v, contact_mask, z)
         ffp.advance(f_v, contact_mask, z)
         self.low_pass.advance(f)

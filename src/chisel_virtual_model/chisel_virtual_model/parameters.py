@@ -49,6 +49,10 @@ VIRTUAL_MODEL_PARAMETERS = (
               ' stopping point x_d + tau v_d is at or past z [s]; 0 is the printed Eq 14,'
               ' which lets the 2 DOF drive chatter about a lightly held surface'
               ' (docs/design.md, "Contact without chatter").', min=0.0, max=0.1),
+    ParamSpec('situation.model_contact', True,
+              'The reference model is also in contact while its own position is in the'
+              ' tissue, so its spring engages and releases at zero compression; false is the'
+              ' printed Eq 14 (docs/design.md, "Contact without chatter").'),
     ParamSpec('workspace.walls', True,
               'Workspace walls at the travel ends in every model (docs/design.md).',
               read_only=True),
@@ -115,7 +119,8 @@ def make_chiseling_model(params):
         tissue = SupportedObject(params['tissue.width_m'], params['blow.advance_slope_m_per_n'],
                                  params['blow.advance_offset_m'],
                                  contact_tolerance_m=params['blow.contact_tolerance_m'],
-                                 exit_lookahead_s=params['situation.exit_lookahead_s'])
+                                 exit_lookahead_s=params['situation.exit_lookahead_s'],
+                                 model_contact=params['situation.model_contact'])
         walls = Walls(params['workspace.min_m'], params['workspace.max_m'],
                       params['workspace.stiffness_n_m'], params['workspace.damping_ns_m']) \
             if params['workspace.walls'] else None

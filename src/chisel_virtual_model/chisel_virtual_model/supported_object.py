@@ -81,11 +81,16 @@ class SupportedObject:
         0: the paper's Eq 14 exactly). Judged on ``x_d`` alone, the switch
         acts a drive's lag too late and the 2 DOF loop chatters about the
         surface (docs/design.md, *Contact without chatter*).
+    model_contact : bool
+        If true, the reference model is also in situation (a) while its own
+        position is in the tissue (:meth:`model_in_contact`), so its spring
+        engages and releases at zero compression (default false: Eq 14 alone;
+        docs/design.md, *Contact without chatter*).
     """
 
     def __init__(self, width_m=0.01, advance_slope_m_per_n=6.38e-5,
                  advance_offset_m=-3.81e-4, initial_position_m=0.0, contact_tolerance_m=0.0,
-                 exit_lookahead_s=0.0):
+                 exit_lookahead_s=0.0, model_contact=False):
         if not width_m > 0.0 or not math.isfinite(width_m):
             raise ValueError(f'width_m must be finite and > 0, got {width_m}')
         for name, value in (('advance_slope_m_per_n', advance_slope_m_per_n),
@@ -104,6 +109,7 @@ class SupportedObject:
         if not (math.isfinite(exit_lookahead_s) and exit_lookahead_s >= 0.0):
             raise ValueError(f'exit_lookahead_s must be finite and >= 0, got {exit_lookahead_s}')
         self.exit_lookahead_s = float(exit_lookahead_s)
+        self.model_contact = bool(model_contact)
         self.reset()
 
     def reset(self):
@@ -147,3 +153,14 @@ class SupportedObject:
         return (not self.split and filtered_force_n > 0.0
                 and self.position_m <= stop_m and drive_position_m <= self.width_m
                 and self._inside())
+
+    def model_in_contact(self, drive_contact, filtered_force_n, model_position_m):
+        """Return the situation of the reference model (the proper model on the raw force).
+
+        Eq 14's ``drive_contact`` or, with ``model_contact``, Eq 14 judged on
+        the model's own position: ``F_v > 0``, ``z <= x <= delta``,
+        ``0 <= z <= delta`` (docs/design.md, *Contact without chatter*).
+        """
+        return drive_contact or (
+            self.model_contact and not self.split and filtered_force_n > 0.0
+            and self.position_m <= model_position_m <= self.width_m and self._inside())

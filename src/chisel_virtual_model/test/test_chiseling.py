@@ -223,3 +223,26 @@ def test_reset_and_resync_start_the_drive_velocity_from_the_new_position():
     model.reset([0.0, 5e-6, 0.0])
     model.step([0.0, 1.0, 0.0], [0.0, 5e-6, 0.0])
     assert model.step([0.0, 1.0, 0.0], [0.0, 5e-6, 0.0]).contact
+
+
+@pytest.mark.parametrize('model_contact', [False, True])
+def test_a_reference_in_the_tissue_feels_it_though_the_drive_is_in_air(model_contact):
+    # The drive stays 1 mm before the tissue (Eq 14: air) while a constant 1 N
+    # pushes the models in from 0.1 mm before it. Judged on the drive alone the
+    # reference runs through the tissue at F / c_air; with model_contact it meets
+    # the spring where its own position reaches z and settles at z + F / k_c
+    # (docs/design.md, *Contact without chatter*).
+    model = _model(supported_object=SupportedObject(model_contact=model_contact))
+    model.reset([0.0, -1e-3, 0.0])
+    model.reference.reset([0.0, -1e-4, 0.0])
+    force = 1.0
+    for _ in range(2000):
+        out = model.step([0.0, force, 0.0], [0.0, -1e-3, 0.0])
+        assert not out.contact
+    x_ref = out.reference_position_m[1]
+    if model_contact:
+        assert x_ref == pytest.approx(force / CONTACT.stiffness_n_m, rel=1e-6)
+    else:
+        assert x_ref > 0.015   # 2 s at about 10 mm/s
+    # The feed-forward models keep Eq 14 on the drive: in air throughout.
+    assert out.feedforward_position_m[1] > 0.015

@@ -152,3 +152,16 @@ def test_without_lookahead_eq14_is_the_printed_one_at_any_velocity(v_d):
 def test_the_lookahead_must_be_finite_and_not_negative(bad):
     with pytest.raises(ValueError, match='exit_lookahead_s'):
         SupportedObject(0.01, exit_lookahead_s=bad)
+
+
+def test_the_reference_is_in_contact_by_its_own_position_only_with_model_contact():
+    obj = SupportedObject(0.01, model_contact=True)
+    assert obj.model_in_contact(False, 1.0, 0.0)          # at z = 0: in
+    assert obj.model_in_contact(False, 1.0, 0.01)         # at delta
+    assert not obj.model_in_contact(False, 1.0, -1e-9)    # before z
+    assert not obj.model_in_contact(False, 1.0, 0.0101)   # past the tissue
+    assert not obj.model_in_contact(False, 0.0, 0.005)    # F_v not > 0
+    assert obj.model_in_contact(True, 0.0, -1.0)          # Eq 14 on the drive decides too
+    obj.position_m, obj.split = 0.0105, True
+    assert not obj.model_in_contact(False, 1.0, 0.0106)   # split: air
+    assert not SupportedObject(0.01).model_in_contact(False, 1.0, 0.005)  # the printed rule
