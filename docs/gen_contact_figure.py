@@ -5,10 +5,11 @@ Run from the workspace root with the workspace sourced (about a minute):
     python docs/gen_contact_figure.py docs/figures/contact_chatter.png
 
 The default scenario's 0.2 N hold (docs/design.md, *Contact without chatter*),
-simulated in-process with the printed Eq 14 (``situation.exit_lookahead_s: 0``)
-and with the default lookahead, without and with a loop delay (the drive's own
-``delay.measurement_s`` and ``delay.command_s``, as the closed-loop tests set
-them). A documentation generator like ``gen_parameters.py``, not part of a
+simulated in-process with the printed Eq 14 (``situation.exit_lookahead_s: 0``),
+with the lookahead alone and with the default rule (the lookahead and the
+reference's own contact, ``situation.model_contact``), without and with a loop
+delay (the drive's own ``delay.measurement_s`` and ``delay.command_s``, as the
+closed-loop tests set them). A documentation generator like ``gen_parameters.py``, not part of a
 package: it draws with matplotlib and saves as `chisel_analysis.plot` does.
 """
 
@@ -27,6 +28,7 @@ WORKSPACE = Path(__file__).resolve().parents[1]
 
 CONFIG = WORKSPACE / 'config' / 'chisel.yaml'
 SCENARIO = WORKSPACE / 'config' / 'scenarios' / 'default.yaml'
+BALLSCREW = WORKSPACE / 'config' / 'devices' / 'ballscrew.yaml'
 DT = 0.001
 HOLD = (4.3, 4.6)      # [s] the 0.2 N hold from 100 ms after it began to the first blow
 WINDOW = (4.40, 4.56)  # [s] the time series drawn
@@ -35,14 +37,22 @@ CONTROLLERS = ('conventional', 'two_dof', 'model_following')
 Y = 1
 
 
-def simulate(controller, lookahead_s, delay_ms, wrench, axes=3):
-    """Return ``(run, true drive positions)`` of the scenario up to the first blow."""
+def simulate(controller, rule, delay_ms, wrench, axes=3, device=None):
+    """Return ``(run, true drive positions)`` of the scenario up to the first blow.
+
+    ``rule`` is ``(exit lookahead [s], the reference's own contact)``; with a
+    ``device`` file its own delays apply and ``delay_ms`` must be 0.
+    """
     measurement, command = DELAYS[delay_ms]
+    lookahead_s, model_contact = rule
     overrides = {'admittance': {'controller': controller},
-                 'virtual_model': {'situation.exit_lookahead_s': lookahead_s},
+                 'virtual_model': {'situation.exit_lookahead_s': lookahead_s,
+                                   'situation.model_contact': model_contact},
                  'drive_sim': {'delay.measurement_s': measurement * DT,
                                'delay.command_s': command * DT}}
-    sim = Simulation(load_config(CONFIG, overrides, axes=axes))
+    if device is not None:
+        del overrides['drive_sim']
+    sim = Simulation(load_config(CONFIG, overrides, axes=axes, device=device))
     positions = [sim.drive.true_position.copy()]   # at t_0, then after each step
     run = sim.run(wrench[:int(round(HOLD[1] / DT))], on_cycle=lambda t_ns, messages:
                   positions.append(sim.drive.true_position.copy()))
@@ -79,16 +89,19 @@ def main(path):
     """Draw the figure at ``path``; print the hold table (Markdown)."""
     wrench = Scenario.from_yaml(SCENARIO).samples(DT)
     default = load_config(CONFIG)['virtual_model']['situation.exit_lookahead_s']
+    printed, lookahead, own = (0.0, False), (default, False), (default, True)
+    rules = {printed: 'printed', lookahead: f'tau = {1e3 * default:g} ms',
+             own: f'tau = {1e3 * default:g} ms + reference own contact'}
     table = {}
     for controller in CONTROLLERS:
-        for lookahead in (0.0, default):
+        for rule in rules:
             for delay in DELAYS:
-                run, y = simulate(controller, lookahead, delay, wrench)
-                table[controller, lookahead, delay] = hold_peak_to_peak_um(run, y)
-    before, y_before = simulate('two_dof', 0.0, 0, wrench)
-    after, y_after = simulate('two_dof', default, 0, wrench)
-    before3, y_before3 = simulate('two_dof', 0.0, 3, wrench)
-    after3, y_after3 = simulate('two_dof', default, 3, wrench)
+                run, y = simulate(controller, rule, delay, wrench)
+                table[controller, rule, delay] = hold_peak_to_peak_um(run, y)
+    before, y_before = simulate('two_dof', printed, 0, wrench)
+    after, y_after = simulate('two_dof', own, 0, wrench)
+    before3, y_before3 = simulate('two_dof', printed, 3, wrench)
+    after3, y_after3 = simulate('two_dof', own, 3, wrench)
 
     fig = Figure(figsize=(16, 10), dpi=100)
     axes = fig.subplots(2, 2)
@@ -112,15 +125,15 @@ def main(path):
                  ' and accelerates, the lead pulls out', fontsize=10)
     ax.legend(fontsize=8, loc='upper right')
     _series(axes[0, 1], after, y_after,
-            f'(c) 2 DOF, exit judged at $x_d + \\tau v_d$, $\\tau$ = {1e3 * default:g} ms',
+            f'(c) 2 DOF, exit judged at $x_d + \\tau v_d$, $\\tau$ = {1e3 * default:g} ms,'
+            ' the reference also by $x_{ref}$',
             dashed=y_after3)
     ax = axes[1, 1]
     delays = list(DELAYS)
     for i, controller in enumerate(CONTROLLERS):
-        for lookahead, style in ((0.0, ':'), (default, '-')):
-            ax.plot(delays, [table[controller, lookahead, d] for d in delays], style,
-                    marker='o', color=f'C{i}',
-                    label=f'{controller}, tau = {1e3 * lookahead:g} ms')
+        for rule, style in zip(rules, (':', '--', '-')):
+            ax.plot(delays, [table[controller, rule, d] for d in delays], style,
+                    marker='o', color=f'C{i}', label=f'{controller}, {rules[rule]}')
     ax.axhline(5.0, color='k', lw=0.8, ls='--')
     ax.set_yscale('log')
     ax.set_xticks(delays)
@@ -134,12 +147,12 @@ def main(path):
     print('| controller | Eq 14 | 0 ms | 1 ms | 2 ms | 3 ms |')
     print('|---|---|---|---|---|---|')
     for controller in CONTROLLERS:
-        for lookahead in (0.0, default):
-            cells = ' | '.join(f'{table[controller, lookahead, d]:.2f}' for d in delays)
-            print(f'| {controller} | tau = {1e3 * lookahead:g} ms | {cells} |')
-    for name, run, y in (('printed', before, y_before), ('lookahead', after, y_after),
+        for rule in rules:
+            cells = ' | '.join(f'{table[controller, rule, d]:.2f}' for d in delays)
+            print(f'| {controller} | {rules[rule]} | {cells} |')
+    for name, run, y in (('printed', before, y_before), ('default rule', after, y_after),
                          ('printed 3 ms', before3, y_before3),
-                         ('lookahead 3 ms', after3, y_after3)):
+                         ('default rule 3 ms', after3, y_after3)):
         hold = (run.time_s >= HOLD[0]) & (run.time_s < HOLD[1])
         switches = int(np.abs(np.diff(run.contact[hold].astype(int))).sum())
         print(f'2 DOF {name}: drive {1e6 * y[hold, Y].min():.2f} … {1e6 * y[hold, Y].max():.2f}'
@@ -147,6 +160,16 @@ def main(path):
               f' {1e6 * run.reference_position_m[hold, Y].max():.2f} um, in contact'
               f' {100 * run.contact[hold].mean():.0f} %, {switches} switches in'
               f' {HOLD[1] - HOLD[0]:.1f} s')
+    print(f'On {BALLSCREW.relative_to(WORKSPACE)}, peak-to-peak [um] (lookahead alone,'
+          ' default rule):')
+    for controller in CONTROLLERS:
+        cells = []
+        for rule in (lookahead, own):
+            run, y = simulate(controller, rule, 0, wrench, device=BALLSCREW)
+            hold = (run.time_s >= HOLD[0]) & (run.time_s < HOLD[1])
+            cells.append(f'{hold_peak_to_peak_um(run, y):.2f} ({1e6 * y[hold, Y].min():.1f}'
+                         f' … {1e6 * y[hold, Y].max():.1f})')
+        print(f'  {controller}: {cells[0]}, {cells[1]}')
 
 
 if __name__ == '__main__':
