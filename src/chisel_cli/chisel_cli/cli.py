@@ -12,18 +12,19 @@ from .options import UserError
 # main(args). The heavy optional dependencies (matplotlib, python-control, and
 # the bag modules with mcap) are imported inside a verb's main, so that
 # ``chisel --help`` and the other verbs start fast.
-from .verb import (analyze, bag, bench, bode, demo, evaluate, graph, info, play, plot, sim,
-                   soak, sweep)
+from .verb import (analyze, bag, bench, bode, demo, evaluate, graph, info, netft_sim, play,
+                   plot, sim, soak, sweep)
 
 __all__ = ['main', 'build_parser', 'UserError', 'VERBS']
 
 #: The verbs in the order ``chisel --help`` lists them; a verb's name is its module's.
-VERBS = (sim, analyze, info, play, bag, soak, demo, plot, bode, sweep, graph, bench, evaluate)
+VERBS = (sim, analyze, info, play, bag, soak, demo, plot, bode, sweep, graph, bench, evaluate,
+         netft_sim)
 
 
 def verb_name(module):
-    """Return the name of the verb implemented by ``module`` (``chisel_cli.verb.sim``: sim)."""
-    return module.__name__.rpartition('.')[2]
+    """Return the verb of ``module``: its name, dashes for underscores (netft_sim: netft-sim)."""
+    return module.__name__.rpartition('.')[2].replace('_', '-')
 
 
 def build_parser():

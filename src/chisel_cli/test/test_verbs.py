@@ -7,7 +7,8 @@ import pytest
 from chisel_cli import cli, verb
 from chisel_cli.cli import main
 
-MODULES = sorted(m.name for m in pkgutil.iter_modules(verb.__path__))
+# A verb's name is its module's, with a dash for an underscore (netft_sim: netft-sim).
+MODULES = sorted(m.name.replace('_', '-') for m in pkgutil.iter_modules(verb.__path__))
 
 
 def test_every_verb_module_is_registered():

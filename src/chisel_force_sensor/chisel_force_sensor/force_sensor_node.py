@@ -20,6 +20,10 @@ lockstep
     state ``k`` arrives (exactly the simulator's order).
 realtime, with a hand
     Each tick samples the operator with the newest drive state.
+realtime, ``source: netft``
+    A real ATI Net F/T: each tick publishes its newest RDT record, unless it is
+    older than ``watchdog.timeout_s`` (:mod:`chisel_force_sensor.netft_sampling`);
+    ``~/zero`` sends the sensor's bias command. Lock-step has no real sensor.
 """
 
 import numpy as np
@@ -42,7 +46,8 @@ from chisel_common.qos import qos_profile
 from chisel_common.sync import TickSchedule
 from chisel_common.wire import CdrError, WrenchLayout, graph_layouts
 
-from .parameters import FORCE_SENSOR_PARAMETERS, make_sensor_model
+from .netft_sampling import NetFTSampling
+from .parameters import FORCE_SENSOR_PARAMETERS, make_netft_client, make_sensor_model
 from .recorded import read_bag_wrenches
 from .operator import ScriptedOperator, load_operator
 from .scenario import ScenarioError
@@ -81,7 +86,8 @@ class ForceSensorNode(GraphNode):
     def __init__(self, process_context=None, **kwargs):
         super().__init__('force_sensor', process_context, **kwargs)
         context = self.process_context
-        self.params = ParameterHandler(self, NODE_PARAMETERS, lambda values, changed: None)
+        self.driver = None
+        self.params = ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         p = self.params.values
         # The hand acts on the translations x y z (the first three joints).
         self._state_layout = graph_layouts(p['axes']).joint_states
@@ -92,8 +98,14 @@ class ForceSensorNode(GraphNode):
         self.frame_id = p['frame_id']
         self._layout = WrenchLayout(self.frame_id)
         self.operator = None
+        self.netft = p['source'] == 'netft'
+        if self.netft and self.mode != 'realtime':
+            raise StartupError('force_sensor: source netft needs timing_mode realtime (a real'
+                               ' sensor has no simulated clock)')
         try:
-            if p['source'] == 'scenario':
+            if self.netft:
+                self.source = None
+            elif p['source'] == 'scenario':
                 operator = load_operator(p['scenario_file'], self.dt_s)
                 self.source = operator.scenario
                 if operator.closed_loop:
@@ -107,7 +119,10 @@ class ForceSensorNode(GraphNode):
             self.sensor = make_sensor_model(p)
         except (ScenarioError, ValueError) as exc:
             raise StartupError(f'force_sensor: {exc}') from None
-        if self.operator is None and self.sensor.needs_motion:
+        if self.netft and not self.sensor.ideal:
+            self.log.warning('netft: the simulated sensor effects (bias, drift, bandwidth,'
+                             ' inertial_*) do not apply to a real sensor: ignored')
+        elif self.operator is None and self.sensor.needs_motion:
             self.operator = ScriptedOperator(self.source, self.dt_s)
         self._drive_velocity = None
         qos = qos_profile(self.mode)
@@ -119,7 +134,7 @@ class ForceSensorNode(GraphNode):
         self.bad_messages = 0
         self._drive_state = None
         self._state_stamp = None
-        if self.operator is not None:
+        if self.operator is not None or self.netft:
             context.subscribe(self, JointState, topics.JOINT_STATES, self._on_drive_state,
                               sub_qos, raw=True)
         try:
@@ -128,14 +143,24 @@ class ForceSensorNode(GraphNode):
             raise StartupError(f'force_sensor: {exc}') from None
         #: The timing mode's driver: it wires the timers and subscriptions
         #: that decide when :meth:`publish_sample` runs.
-        self.driver = DRIVERS[self.mode](self, ends, sub_qos)
+        if self.netft:
+            try:
+                client = make_netft_client(p)
+            except OSError as exc:
+                raise StartupError(f"force_sensor: netft: {p['netft.address']}:"
+                                   f"{p['netft.port']}: {exc.strerror}") from None
+            except ValueError as exc:
+                raise StartupError(str(exc)) from None
+            self.driver = NetFTSampling(self, ends, client)
+        else:
+            self.driver = DRIVERS[self.mode](self, ends, sub_qos)
         self.create_service(Trigger, '~/zero', self._on_zero)
         Diagnostics(self, self._health, context=context)
 
     @property
     def num_samples(self):
-        """Samples of the scenario (or bag)."""
-        return self.source.num_samples(self.dt_s)
+        """Samples of the scenario (or bag); None for a Net F/T."""
+        return None if self.source is None else self.source.num_samples(self.dt_s)
 
     @property
     def missed_ticks(self):
@@ -162,19 +187,37 @@ class ForceSensorNode(GraphNode):
         self._state_stamp = t_ns
         self.driver.drive_state_arrived(t_ns)
 
+    def _rebuild(self, values, changed):
+        # Only watchdog.timeout_s may change live: the Net F/T's age bound follows it.
+        if isinstance(self.driver, NetFTSampling):
+            self.driver.client.max_age_ns = int(round(values['watchdog.timeout_s'] * 1e9))
+
     def _on_zero(self, request, response):
-        # Zeroing over the last tare.window_samples samples; refused unless at rest.
-        result = self.sensor.tare(self.params.values['tare.window_samples'])
-        response.success, response.message = result.success, result.message
-        self.log.info(result.message)
+        if self.netft:
+            # The sensor's own bias; refused while the chisel moves, as the tare.
+            response.success, response.message = self.driver.bias()
+        else:
+            # Zeroing over the last tare.window_samples samples; refused unless at rest.
+            result = self.sensor.tare(self.params.values['tare.window_samples'])
+            response.success, response.message = result.success, result.message
+        self.log.info(response.message)
         return response
 
     def _health(self):
         values = {'mode': self.mode, 'samples': self.next_k,
                   'scenario_samples': self.num_samples, 'missed_ticks': self.missed_ticks,
                   'closed_loop': self.operator is not None, 'bad_messages': self.bad_messages}
+        if self.netft:
+            level, message = self.driver.health(values)
+            return level, message, values
         level = DiagnosticStatus.OK if self.started else DiagnosticStatus.WARN
         return level, 'ok' if self.started else 'waiting to start', values
+
+    def destroy_node(self):
+        """Stop the Net F/T's stream (``source: netft``), then destroy the node."""
+        if isinstance(self.driver, NetFTSampling):
+            self.driver.close()
+        return super().destroy_node()
 
 
 class RealtimeSampling:

@@ -2,9 +2,11 @@
 
 from chisel_common.params import ParamSpec, ParameterError, graph_parameters
 
+from .netft import RDT_PORT, Calibration, NetFTClient, check_address
 from .sensor_model import SensorModel
 
-__all__ = ['FORCE_SENSOR_PARAMETERS', 'SENSOR_MODEL_PARAMETERS', 'make_sensor_model']
+__all__ = ['FORCE_SENSOR_PARAMETERS', 'SENSOR_MODEL_PARAMETERS', 'NETFT_PARAMETERS',
+           'make_sensor_model', 'make_netft_client']
 
 _ZEROS = (0.0,) * 6
 
@@ -43,6 +45,34 @@ SENSOR_MODEL_PARAMETERS = (
               min=0.0, max=10.0, read_only=True),
 )
 
+#: A real ATI Net F/T (``source: netft``; docs/design.md, "The Net F/T source").
+NETFT_PARAMETERS = (
+    ParamSpec('netft.address', '192.168.1.1',
+              "source: netft: the sensor's IPv4 address (ATI's factory default).",
+              read_only=True),
+    ParamSpec('netft.port', RDT_PORT, "source: netft: the sensor's RDT UDP port.",
+              min=1, max=65535, read_only=True),
+    ParamSpec('netft.counts_per_force', 1e6,
+              "source: netft: counts per N of the sensor's calibration (its web page or"
+              ' netftapi2.xml, cfgcpf).', min=0.0, min_exclusive=True, max=1e12,
+              read_only=True),
+    ParamSpec('netft.counts_per_torque', 1e6,
+              "source: netft: counts per N m of the sensor's calibration (cfgcpt).",
+              min=0.0, min_exclusive=True, max=1e12, read_only=True),
+    ParamSpec('netft.status_mask', 0xFFFFFFFF,
+              'source: netft: a record whose status word has one of these bits set is'
+              ' rejected (0: use every record; the word is on /diagnostics either way).',
+              min=0, max=0xFFFFFFFF, read_only=True),
+    ParamSpec('netft.answer_timeout_s', 1.0,
+              'source: netft: with no record for this long the node says so (one line naming'
+              ' the address) and sends the start request again [s].',
+              min=0.0, min_exclusive=True, max=60.0, read_only=True),
+    ParamSpec('watchdog.timeout_s', 0.003,
+              'source: netft: a record received longer ago than this is not published [s];'
+              " the controller's watchdog bound, set once for both in the file's /** section.",
+              min=0.0, min_exclusive=True, max=1.0),
+)
+
 FORCE_SENSOR_PARAMETERS = (
     *graph_parameters(
         'Sample period [s].',
@@ -50,7 +80,9 @@ FORCE_SENSOR_PARAMETERS = (
         ' drive clock reaches step k - lookahead_samples.'),
     ParamSpec('source', 'scenario',
               'scenario: the scripted operator of scenario_file; bag: the wrench recorded in'
-              ' bag_path (operator replay).', choices=('scenario', 'bag'), read_only=True),
+              ' bag_path (operator replay); netft: an ATI Net F/T over UDP (RDT, realtime'
+              ' only; docs/design.md, "The Net F/T source").',
+              choices=('scenario', 'bag', 'netft'), read_only=True),
     ParamSpec('scenario_file', 'config/scenarios/default.yaml',
               'Operator scenario (YAML): relative to the working directory, else (config/...)'
               ' in share/chisel_bringup of the ament index.', read_only=True),
@@ -66,6 +98,7 @@ FORCE_SENSOR_PARAMETERS = (
               'Realtime mode: wait this long after start before sampling [s].',
               min=0.0, max=60.0, read_only=True),
     *SENSOR_MODEL_PARAMETERS,
+    *NETFT_PARAMETERS,
 )
 
 
@@ -90,3 +123,23 @@ def make_sensor_model(params):
             tare_max_rate_rad_s=params['tare.max_rate_rad_s'])
     except ValueError as exc:
         raise ParameterError(f'force_sensor: {exc}') from None
+
+
+def make_netft_client(params):
+    """Build the :class:`~chisel_force_sensor.netft.NetFTClient` of ``source: netft``.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the parameter (the address not an IPv4 address).
+    OSError
+        If the socket cannot be made.
+    """
+    try:
+        check_address(params['netft.address'])
+    except ValueError as exc:
+        raise ParameterError(f"force_sensor: parameter 'netft.address': {exc}") from None
+    calibration = Calibration(params['netft.counts_per_force'], params['netft.counts_per_torque'])
+    return NetFTClient(params['netft.address'], params['netft.port'], calibration,
+                       max_age_s=params['watchdog.timeout_s'],
+                       status_mask=params['netft.status_mask'])

@@ -31,7 +31,7 @@ import numpy as np
 from chisel_common.lti import zoh_discretize
 from chisel_common.topics import WRENCH_COLUMNS, joint_names
 
-__all__ = ['SensorModel', 'TareResult', 'WRENCH_SIZE']
+__all__ = ['SensorModel', 'TareResult', 'WRENCH_SIZE', 'motion_refusal']
 
 #: Components of a wrench: fx fy fz [N], tx ty tz [N m].
 WRENCH_SIZE = 6
@@ -250,7 +250,8 @@ class SensorModel:
                       f' {window_samples}')
         if refuse is None:
             window = list(self._history)[-window_samples:]
-            refuse = self._moving(window)
+            refuse = motion_refusal([v for _, v in window], self.tare_max_speed_m_s,
+                                    self.tare_max_rate_rad_s)
         if refuse is not None:
             return TareResult(False, f'tare refused: {refuse}', self.offset)
         self._offset = np.mean([reading for reading, _ in window], axis=0)
@@ -258,18 +259,27 @@ class SensorModel:
         return TareResult(True, f'tared over {window_samples} samples at rest',
                           self.offset)
 
-    def _moving(self, window):
-        if any(velocity is None for _, velocity in window):
-            return "the drive's velocity was not measured in the window"
-        speed = max(abs(v) for _, velocity in window for v in velocity[:3])
-        rate = max((abs(v) for _, velocity in window for v in velocity[3:]), default=0.0)
-        if speed > self.tare_max_speed_m_s:
-            return (f'the chisel moves: {speed:.3g} m/s, above {self.tare_max_speed_m_s:g}'
-                    ' m/s')
-        if rate > self.tare_max_rate_rad_s:
-            return (f'the chisel turns: {rate:.3g} rad/s, above'
-                    f' {self.tare_max_rate_rad_s:g} rad/s')
-        return None
+
+def motion_refusal(velocities, max_speed_m_s, max_rate_rad_s):
+    """Return why a zeroing over these drive velocities must be refused, or None at rest.
+
+    Parameters
+    ----------
+    velocities : sequence of (sequence of float or None)
+        The drive's measured velocity at each sample of the window (3: x y z
+        [m/s]; 5: and phi_y phi_z [rad/s]); None where it was not measured.
+    max_speed_m_s, max_rate_rad_s : float
+        The fastest a translation, a rotation may move at rest.
+    """
+    if any(velocity is None for velocity in velocities):
+        return "the drive's velocity was not measured in the window"
+    speed = max((abs(v) for velocity in velocities for v in velocity[:3]), default=0.0)
+    rate = max((abs(v) for velocity in velocities for v in velocity[3:]), default=0.0)
+    if speed > max_speed_m_s:
+        return f'the chisel moves: {speed:.3g} m/s, above {max_speed_m_s:g} m/s'
+    if rate > max_rate_rad_s:
+        return f'the chisel turns: {rate:.3g} rad/s, above {max_rate_rad_s:g} rad/s'
+    return None
 
 
 def _wrench(name, value, positive=False):
