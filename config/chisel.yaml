@@ -9,10 +9,12 @@
     control_period_s: 0.001        # 1 kHz control rate
     timing_mode: realtime          # realtime | lockstep (chisel graph sets it per run)
     axes: 5                        # 5: x y z phi_y phi_z; 3: x y z (docs/design.md, "Five axes")
+    watchdog:                      # the controller's, and the Net F/T's record-age bound
+      timeout_s: 0.003
 
 /chisel/force_sensor:
   ros__parameters:
-    source: scenario               # scenario | bag (operator replay)
+    source: scenario               # scenario | bag (operator replay) | netft (a real sensor)
     scenario_file: config/scenarios/default.yaml
     frame_id: force_sensor
     # The sensor's own dynamics, every effect off: the paper's ideal sensor
@@ -29,6 +31,13 @@
       window_samples: 200
       max_speed_m_s: 0.001
       max_rate_rad_s: 0.01
+    netft:                         # source: netft, an ATI Net F/T (docs/design.md)
+      address: 192.168.1.1         # ATI's factory default
+      port: 49152
+      counts_per_force: 1000000.0  # the calibration's (the sensor's web page)
+      counts_per_torque: 1000000.0
+      status_mask: 4294967295      # reject a record with any status bit set
+      answer_timeout_s: 1.0
 
 /chisel/virtual_model:
   ros__parameters:
@@ -99,8 +108,7 @@
         drive_gain: [1.0, 1.0]
       velocity_limit_rad_s: 20.61  # 1181 deg/s
     switch_ramp_s: 0.05
-    watchdog:
-      timeout_s: 0.003
+    # watchdog.timeout_s: in /** (the force sensor's Net F/T source reads it too)
 
 /chisel/drive_sim:
   ros__parameters:
