@@ -9,8 +9,6 @@
     control_period_s: 0.001        # 1 kHz control rate
     timing_mode: realtime          # realtime | lockstep (chisel graph sets it per run)
     axes: 5                        # 5: x y z phi_y phi_z; 3: x y z (docs/design.md, "Five axes")
-    watchdog:                      # the controller's, and the Net F/T's record-age bound
-      timeout_s: 0.003
 
 /chisel/force_sensor:
   ros__parameters:
@@ -38,6 +36,8 @@
       counts_per_torque: 1000000.0
       status_mask: 4294967295      # reject a record with any status bit set
       answer_timeout_s: 1.0
+    watchdog:                      # a Net F/T record older than this is not published:
+      timeout_s: 0.003             # the controller's watchdog.timeout_s, the same value
 
 /chisel/virtual_model:
   ros__parameters:
@@ -108,7 +108,8 @@
         drive_gain: [1.0, 1.0]
       velocity_limit_rad_s: 20.61  # 1181 deg/s
     switch_ramp_s: 0.05
-    # watchdog.timeout_s: in /** (the force sensor's Net F/T source reads it too)
+    watchdog:
+      timeout_s: 0.003             # the force sensor's (source: netft) must be the same
 
 /chisel/drive_sim:
   ros__parameters:

@@ -257,6 +257,7 @@ class NetFTClient:
         self.newest = None
         #: When it was received [ns], on the clock :meth:`poll` was given.
         self.newest_rx_ns = None
+        self._new_stream = False
         self.records = 0
         self.lost = 0
         self.reordered = 0
@@ -272,9 +273,8 @@ class NetFTClient:
     def start(self):
         """Ask for realtime streaming (infinite); the next record's sequence starts anew."""
         # The device numbers a new stream's records from 1: the gap and order
-        # checks restart with it.
-        self.newest = None
-        self.newest_rx_ns = None
+        # checks restart with it (the newest record stays, and keeps ageing).
+        self._new_stream = True
         return self._send(CMD_START_REALTIME)
 
     def stop(self):
@@ -324,7 +324,8 @@ class NetFTClient:
     def _take(self, record):
         self.records += 1
         last = self.newest
-        if last is None:
+        if last is None or self._new_stream:
+            self._new_stream = False
             return True
         step = (record.rdt_sequence - last.rdt_sequence) % _SEQ_MOD
         if step == 0 or step >= _SEQ_HALF:

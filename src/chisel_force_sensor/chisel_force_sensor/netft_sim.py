@@ -167,12 +167,11 @@ class NetFTSimulator:
 
     def _send_one(self, now):
         record = self._record(now)
+        peer = self._peer
         if self._remaining is not None:
             self._remaining -= 1
             if self._remaining <= 0:
-                self._peer, peer = None, self._peer
-        else:
-            peer = self._peer
+                self._peer = None  # the counted stream is complete
         if self._random.random() < self.drop_rate:
             return
         out = [record]

@@ -69,7 +69,7 @@ NETFT_PARAMETERS = (
               min=0.0, min_exclusive=True, max=60.0, read_only=True),
     ParamSpec('watchdog.timeout_s', 0.003,
               'source: netft: a record received longer ago than this is not published [s];'
-              " the controller's watchdog bound, set once for both in the file's /** section.",
+              " the controller's watchdog.timeout_s, which the file sets to the same value.",
               min=0.0, min_exclusive=True, max=1.0),
 )
 
