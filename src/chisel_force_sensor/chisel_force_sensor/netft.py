@@ -13,13 +13,15 @@ byte order:
   torque = counts / counts_per_torque.
 
 :class:`NetFTClient` drains its socket without blocking and keeps the newest
-record; it counts lost records (gaps in ``rdt_sequence``), reordered or
-duplicated ones (the sequence going back: dropped) and malformed datagrams
-(wrong size: dropped), and :meth:`NetFTClient.sample` rejects a record older
+record; it counts lost records (gaps in ``rdt_sequence`` that no late record
+filled), reordered ones (a record of a gap arriving after a newer one: counted,
+not used), duplicated ones and malformed datagrams (not 36 bytes: dropped; a
+record has no header of its own, its size is what can be checked), and :meth:`NetFTClient.sample` rejects a record older
 than ``max_age_s`` or whose status word has a bit of ``status_mask`` set
 (docs/design.md, "The Net F/T source").
 """
 
+from collections import deque
 from dataclasses import dataclass
 import ipaddress
 import math
@@ -52,6 +54,8 @@ REQUEST_SIZE = _REQUEST.size
 RECORD_SIZE = _RECORD.size
 _SEQ_MOD = 1 << 32
 _SEQ_HALF = 1 << 31
+#: Gaps remembered, so that a late record is told from a duplicate.
+_MISSING_KEPT = 4096
 _COMMANDS = (CMD_STOP, CMD_START_REALTIME, CMD_BIAS)
 
 
@@ -258,9 +262,17 @@ class NetFTClient:
         #: When it was received [ns], on the clock :meth:`poll` was given.
         self.newest_rx_ns = None
         self._new_stream = False
+        self._missing = set()  # sequence numbers of the gaps, the newest _MISSING_KEPT
+        self._missing_order = deque()
+        #: Datagrams of the right size received (whether used or not).
         self.records = 0
+        #: Sequence numbers skipped and not (yet) received late.
         self.lost = 0
+        #: Records of a gap that arrived after a newer one (not used: older).
         self.reordered = 0
+        #: Records received twice, or too late to be told from a duplicate.
+        self.duplicates = 0
+        #: Datagrams of another size than a record's (dropped).
         self.malformed = 0
         self.send_errors = 0
         self.rejected = {'no record': 0, 'stale': 0, 'status': 0}
@@ -270,12 +282,15 @@ class NetFTClient:
         """``'address:port'`` of the sensor."""
         return f'{self.address}:{self.port}'
 
-    def start(self):
-        """Ask for realtime streaming (infinite); the next record's sequence starts anew."""
+    def start(self, sample_count=0):
+        """Ask for realtime streaming of ``sample_count`` records (0: until stopped).
+
+        The next record's sequence starts anew. Return whether the request was sent.
+        """
         # The device numbers a new stream's records from 1: the gap and order
         # checks restart with it (the newest record stays, and keeps ageing).
         self._new_stream = True
-        return self._send(CMD_START_REALTIME)
+        return self._send(CMD_START_REALTIME, sample_count)
 
     def stop(self):
         """Ask the sensor to stop streaming."""
@@ -285,9 +300,9 @@ class NetFTClient:
         """Send the software-bias command (the reading at that instant becomes zero)."""
         return self._send(CMD_BIAS)
 
-    def _send(self, command):
+    def _send(self, command, sample_count=0):
         try:
-            self._sock.send(encode_request(command))
+            self._sock.send(encode_request(command, sample_count))
         except OSError:
             self.send_errors += 1  # e.g. an ICMP refusal of an earlier datagram
             return False
@@ -326,13 +341,30 @@ class NetFTClient:
         last = self.newest
         if last is None or self._new_stream:
             self._new_stream = False
+            self._missing.clear()
+            self._missing_order.clear()
             return True
-        step = (record.rdt_sequence - last.rdt_sequence) % _SEQ_MOD
+        seq = record.rdt_sequence
+        step = (seq - last.rdt_sequence) % _SEQ_MOD
         if step == 0 or step >= _SEQ_HALF:
-            self.reordered += 1  # a duplicate, or older than the newest: dropped
+            # Older than the newest: a late record fills its gap; not used either way.
+            if seq in self._missing:
+                self._missing.discard(seq)
+                self.lost -= 1
+                self.reordered += 1
+            else:
+                self.duplicates += 1
             return False
         self.lost += step - 1
+        for k in range(max(1, step - _MISSING_KEPT), step):
+            self._remember_missing((last.rdt_sequence + k) % _SEQ_MOD)
         return True
+
+    def _remember_missing(self, seq):
+        self._missing.add(seq)
+        self._missing_order.append(seq)
+        if len(self._missing_order) > _MISSING_KEPT:
+            self._missing.discard(self._missing_order.popleft())
 
     def age_ns(self, now_ns):
         """Time since the newest record arrived [ns], or None before the first."""

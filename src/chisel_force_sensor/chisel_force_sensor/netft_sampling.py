@@ -115,7 +115,8 @@ class NetFTSampling:
         record = client.newest
         values.update({
             'netft': client.peer, 'published': self.published, 'records': client.records,
-            'lost': client.lost, 'reordered': client.reordered, 'malformed': client.malformed,
+            'lost': client.lost, 'reordered': client.reordered, 'duplicates': client.duplicates,
+            'malformed': client.malformed,
             'send_errors': client.send_errors,
             'status': 'none' if record is None else f'0x{record.status:08x}',
             'record_age_ms': 'none' if age is None else age * 1e-6,

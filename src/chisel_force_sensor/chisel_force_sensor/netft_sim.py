@@ -8,7 +8,10 @@ zero of every later record. The real device streams at up to 7000 Hz; the
 default here is the graph's 1000 Hz, which a Python loop holds on a loaded
 machine. For tests it can lose records (``drop_rate``), swap neighbours
 (``reorder_rate``) and fall silent after ``silent_after_s`` (a pulled cable:
-neither records nor answers from then on).
+neither records nor answers from then on). It counts what it did (``sent``,
+``dropped``, ``swapped``, ``last_sent``), so that a reader's loss and reorder
+counts can be checked against it: a reader that got every datagram sent has
+lost ``last_sent - sent`` records and seen ``swapped`` late.
 """
 
 import random
@@ -120,7 +123,12 @@ class NetFTSimulator:
         self._held = None
         self.requests = 0
         self.bad_requests = 0
+        #: Records sent, not sent (``drop_rate``), sent after their successor.
         self.sent = 0
+        self.dropped = 0
+        self.swapped = 0
+        #: The highest sequence number sent in the present stream.
+        self.last_sent = 0
 
     @property
     def streaming(self):
@@ -151,6 +159,7 @@ class NetFTSimulator:
             self._remaining = count or None
             self._sequence = 0
             self._held = None
+            self.last_sent = 0
             self._t0 = now
             if self._first_start is None:
                 self._first_start = now
@@ -168,22 +177,30 @@ class NetFTSimulator:
     def _send_one(self, now):
         record = self._record(now)
         peer = self._peer
+        last = False
         if self._remaining is not None:
             self._remaining -= 1
             if self._remaining <= 0:
-                self._peer = None  # the counted stream is complete
+                self._peer, last = None, True  # the counted stream is complete
         if self._random.random() < self.drop_rate:
+            self.dropped += 1
+            # A held record waits for the next one sent (the end of a counted
+            # stream sends it: in order, then).
+            out, self._held = ([self._held], None) if last and self._held else ([], self._held)
+        elif self._held is None and not last and self._random.random() < self.reorder_rate:
+            self._held = record  # sent after the next record
             return
-        out = [record]
-        if self._held is not None:
-            out, self._held = [record, self._held], None
-        elif self._random.random() < self.reorder_rate:
-            self._held = record
-            return
+        else:
+            out = [record]
+            if self._held is not None:
+                out.append(self._held)
+                self._held = None
+                self.swapped += 1
         for r in out:
             try:
                 self._sock.sendto(encode_record(r), peer)
                 self.sent += 1
+                self.last_sent = max(self.last_sent, r.rdt_sequence)
             except OSError:
                 pass  # nobody listens there (yet): a real sensor does not care either
 

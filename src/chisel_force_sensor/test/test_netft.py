@@ -109,14 +109,17 @@ def test_client_requests_and_counts_what_arrives(sensor):
     assert start == (0x1234, 0x0002, 0)
     assert bias == (0x1234, 0x0042, 0)
     assert stop == (0x1234, 0x0000, 0)
-    # 1 2 3 | 5 (4 lost) | 4 back, 5 again: both dropped | two malformed | 8 (6, 7 lost).
+    # 1 2 3 | 5 (4 missing) | 4 late: fills its gap, not used | 5 again: a duplicate |
+    # three malformed (35, 37 bytes; a request's 8 bytes) | 8 (6, 7 lost).
     for seq in (1, 2, 3, 5, 4, 5):
         sock.sendto(_record(seq, (seq, 0, 0, 0, 0, 0)), peer)
     sock.sendto(_record(6)[:35], peer)
     sock.sendto(_record(6) + b'\0', peer)
+    sock.sendto(struct.pack(REQUEST, 0x1234, 0x0002, 0), peer)
     sock.sendto(_record(8, (1_234_567, -2, 3, 4_000, -5, 6), status=0), peer)
-    _poll_until(client, 9)
-    assert (client.records, client.lost, client.reordered, client.malformed) == (7, 3, 2, 2)
+    _poll_until(client, 10)
+    assert (client.records, client.lost, client.reordered, client.duplicates,
+            client.malformed) == (7, 2, 1, 1, 3)
     assert client.newest.rdt_sequence == 8
     sample = client.sample(client.newest_rx_ns)
     assert sample.reason is None
@@ -144,6 +147,11 @@ def test_the_sequence_wraps_around(sensor):
         sock.sendto(_record(seq), peer)
     _poll_until(client, 4)
     assert (client.lost, client.reordered, client.newest.rdt_sequence) == (1, 0, 2)
+    for seq in (1, 0xFFFFFFFF):  # late across the wrap: 1 filled its gap, the other twice
+        sock.sendto(_record(seq), peer)
+    _poll_until(client, 6)
+    assert (client.lost, client.reordered, client.duplicates) == (0, 1, 1)
+    assert client.newest.rdt_sequence == 2
 
 
 def test_a_stale_or_failing_record_is_rejected(sensor):
@@ -189,3 +197,42 @@ def test_a_new_stream_starts_its_numbering_anew(sensor):
     sock.sendto(_record(1, (5, 0, 0, 0, 0, 0)), peer)
     _poll_until(client, 4)
     assert (client.lost, client.reordered, client.newest.counts[0]) == (0, 0, 5)
+
+
+def test_the_counts_match_what_the_simulator_did():
+    """Against the simulator's own tally: every datagram it sent, its drops and late sends."""
+    import threading
+
+    from chisel_force_sensor.netft_sim import NetFTSimulator, constant_wrench
+    wrench = [1.5, -2.25, 0.125, 0.002, -0.0035, 0.5]
+    cal = Calibration(counts_per_force=1e6, counts_per_torque=1e5)
+    with NetFTSimulator('127.0.0.1', 0, constant_wrench(wrench), cal, rate_hz=2000.0,
+                        drop_rate=0.05, reorder_rate=0.05, seed=11) as sim:
+        stop = threading.Event()
+        thread = threading.Thread(target=sim.serve, kwargs={'should_stop': stop.is_set})
+        thread.start()
+        try:
+            with NetFTClient('127.0.0.1', sim.port, cal, receive_buffer_bytes=1 << 20) as client:
+                n = 2000  # a counted stream: 2000 records
+                assert client.start(n)
+                end = time.monotonic() + 20.0
+                while not (sim.sent and not sim.streaming and client.records >= sim.sent) \
+                        and time.monotonic() < end:
+                    client.poll()
+                    time.sleep(0.0005)
+                time.sleep(0.05)
+                client.poll()
+        finally:
+            stop.set()
+            thread.join()
+    assert sim.dropped > 0 and sim.swapped > 0
+    print(f'simulator: {sim.sent} sent of {n}, {sim.dropped} dropped, {sim.swapped} late;'
+          f' client: {client.records} records, {client.lost} lost, {client.reordered}'
+          f' reordered, {client.duplicates} duplicates')
+    assert client.records == sim.sent
+    assert client.newest.rdt_sequence == sim.last_sent
+    # A drop after the last record sent is no gap the client can see.
+    assert client.lost == sim.last_sent - sim.sent == sim.dropped - (n - sim.last_sent)
+    assert client.reordered == sim.swapped and client.duplicates == 0
+    assert client.sample(client.newest_rx_ns).wrench == [
+        round(w * s) / s for w, s in zip(wrench, [1e6] * 3 + [1e5] * 3)]

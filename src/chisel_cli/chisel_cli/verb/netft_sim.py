@@ -75,6 +75,7 @@ def main(args):
             sim.serve(args.duration, should_stop=lambda: bool(stop))
         except KeyboardInterrupt:
             pass
-        print(f'chisel netft-sim: {sim.sent} records sent, {sim.requests} requests'
+        print(f'chisel netft-sim: {sim.sent} records sent (last sequence {sim.last_sent},'
+              f' {sim.dropped} dropped, {sim.swapped} sent late), {sim.requests} requests'
               f' ({sim.bad_requests} malformed)', flush=True)
     return 0
