@@ -9,6 +9,7 @@ source*.
 
 import re
 import socket
+import struct
 import subprocess
 import time
 
@@ -22,6 +23,9 @@ from conftest import CONFIG, WORKSPACE, stop_process
 
 COUNTS_PER_FORCE = 2_000_000.0
 COUNTS_PER_TORQUE = 500_000.0
+#: The summary line ``chisel netft-sim`` prints when it stops.
+SIM_TALLY = re.compile(r'(\d+) records sent \(last sequence (\d+), (\d+) dropped,'
+                       r' (\d+) sent late\)')
 
 
 def _free_port():
@@ -191,9 +195,119 @@ def test_the_sensor_publishes_the_records_and_a_tare_biases_them(tmp_path, obser
         n = len(observer.wrenches)
         assert observer.spin(10.0, lambda: len(observer.wrenches) > n + 50
                              and _as_list(observer.wrenches[-1]) == [0.0] * 6)
+        # The node's counts against the simulator's own tally, once it has stopped.
+        stop_process(sim.proc)
+        tally = SIM_TALLY.search(sim.log.read_text())
+        assert tally, sim.log.read_text()
+        sent, last, dropped, late = map(int, tally.groups())
+        assert observer.spin(10.0, lambda: int(observer.sensor().get('records', 0)) == sent), \
+            (observer.sensor(), tally.group(0))
+        print(f'netft-sim: {tally.group(0)}; node: {observer.sensor()}')
+        assert int(observer.sensor()['lost']) == last - sent
+        assert int(observer.sensor()['reordered']) == late
+        assert int(observer.sensor()['duplicates']) == 0
+        assert dropped >= last - sent > 0 and late > 0
     finally:
         graph.stop()
         stop_process(sim.proc)
+
+
+class PlayedSensor:
+    """The test plays the Net F/T with a plain UDP socket: a scripted stream at 1 kHz.
+
+    The stream is records 1..n of ``counts``, with every ``skip``-th sequence number
+    left out, every ``swap``-th record sent after its successor and a malformed
+    datagram (0, 35, 37 bytes, a request's 8) after every ``bad``-th; the requests
+    the node sends are kept.
+    """
+
+    BAD = (b'', bytes(35), bytes(37), struct.pack('>HHI', 0x1234, 0x0002, 0))
+
+    def __init__(self, n, counts, skip=97, swap=89, bad=50):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(('127.0.0.1', 0))
+        self.port = self.sock.getsockname()[1]
+        self.requests = []
+        self.datagrams, self.lost, self.late, self.malformed = [], 0, 0, 0
+        seqs = [k for k in range(1, n + 1) if k % skip]
+        self.lost = n - len(seqs) - (0 if n % skip else 1)  # a skipped last one is no gap
+        i = 0
+        while i < len(seqs):
+            if seqs[i] % swap == 0 and i + 1 < len(seqs):
+                order = [seqs[i + 1], seqs[i]]
+                self.late += 1
+                i += 2
+            else:
+                order = [seqs[i]]
+                i += 1
+            for seq in order:
+                self.datagrams.append(struct.pack('>IIIiiiiii', seq, seq, 0, *counts))
+                if seq % bad == 0:
+                    self.datagrams.append(self.BAD[self.malformed % len(self.BAD)])
+                    self.malformed += 1
+        self.records = len(self.datagrams) - self.malformed
+
+    def wait_for_start(self, timeout_s=30.0):
+        """Wait for the node's first request: the stream goes to where it came from.
+
+        A port picked by the kernel may be one that DDS discovery sends to (RTPS
+        datagrams of some domain on this host): what is not an RDT request is skipped.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.sock.settimeout(max(0.01, deadline - time.monotonic()))
+            data, peer = self.sock.recvfrom(2048)
+            if len(data) == 8 and data[:2] == b'\x12\x34':
+                self.peer = peer
+                self.requests.append(struct.unpack('>HHI', data))
+                return
+
+    def stream(self):
+        """Send the datagrams one a millisecond; keep the requests that arrive meanwhile."""
+        self.sock.setblocking(False)
+        t0 = time.monotonic()
+        for i, data in enumerate(self.datagrams):
+            time.sleep(max(0.0, t0 + i * 0.001 - time.monotonic()))
+            self.sock.sendto(data, self.peer)
+            try:
+                data, peer = self.sock.recvfrom(2048)
+            except BlockingIOError:
+                continue
+            if peer == self.peer and len(data) == 8:
+                self.requests.append(struct.unpack('>HHI', data))
+
+
+def test_malformed_late_and_lost_records_are_counted_and_dropped(tmp_path, observer):
+    import threading
+    counts = (1_234_567, -7, 2_000_001, 123_457, -1, 499_999)
+    sensor = PlayedSensor(4000, counts)
+    graph = Graph(tmp_path, sensor.port)
+    try:
+        log = graph.start('force_sensor')
+        sensor.wait_for_start()
+        assert sensor.requests == [(0x1234, 0x0002, 0)]
+        thread = threading.Thread(target=sensor.stream)
+        thread.start()
+        try:
+            assert observer.spin(20.0, lambda: len(observer.wrenches) > 200)
+            result = observer.zero()  # the tare service sends the sensor's bias command
+        finally:
+            thread.join()
+        assert result.success, result.message
+        assert (0x1234, 0x0042, 0) in sensor.requests, sensor.requests
+        scale = [COUNTS_PER_FORCE] * 3 + [COUNTS_PER_TORQUE] * 3
+        assert _as_list(observer.wrenches[-1]) == [c / s for c, s in zip(counts, scale)]
+        assert observer.spin(10.0, lambda: int(observer.sensor().get('records', 0))
+                             == sensor.records), observer.sensor()
+        values = observer.sensor()
+        print(f'played: {sensor.records} records, {sensor.lost} left out, {sensor.late} late,'
+              f' {sensor.malformed} malformed; node: {values}')
+        assert (int(values['lost']), int(values['reordered']), int(values['duplicates']),
+                int(values['malformed'])) == (sensor.lost, sensor.late, 0, sensor.malformed)
+        assert graph.procs[0].poll() is None and 'Traceback' not in log.read_text()
+    finally:
+        graph.stop()
+        sensor.sock.close()
 
 
 def test_a_silent_sensor_stops_the_drive(tmp_path, observer):
@@ -216,6 +330,7 @@ def test_a_silent_sensor_stops_the_drive(tmp_path, observer):
         assert observer.spin(10.0, lambda: len(observer.speeds()) == 200
                              and max(observer.speeds()) < 1e-4)
         admittance = observer.values['/chisel/admittance']
+        print(f'silent sensor: admittance {admittance}')
         assert int(admittance['watchdog_trips']) >= 1, admittance
         assert re.search(r'sent nothing for', log.read_text())
     finally:
@@ -231,7 +346,9 @@ def test_a_sensor_that_never_answers_is_one_line_and_no_wrench(tmp_path, observe
         text = log.read_text()
         requested = re.search(r'\[(\d+\.\d+)\].*streaming requested', text)
         reported = re.search(r'\[(\d+\.\d+)\].*never answered', text)
-        assert float(reported.group(1)) - float(requested.group(1)) < 2.0, text
+        delay_s = float(reported.group(1)) - float(requested.group(1))
+        print(f'never answered: reported {delay_s:.3f} s after the start request')
+        assert delay_s < 2.0, text
         assert '127.0.0.1' in reported.group(0) and 'Traceback' not in text
         observer.spin(1.0, lambda: False)
         assert observer.wrenches == [] and graph.procs[0].poll() is None

@@ -83,8 +83,12 @@ def sensor():
 
 
 def _request(sock):
-    data, peer = sock.recvfrom(64)
-    return struct.unpack(REQUEST, data), peer
+    # The kernel's pick of a port may be one DDS discovery of some domain sends
+    # to: only the client's 8-byte datagrams are requests.
+    while True:
+        data, peer = sock.recvfrom(2048)
+        if len(data) == 8 and data[:2] == b'\x12\x34':
+            return struct.unpack(REQUEST, data), peer
 
 
 def _poll_until(client, records, timeout_s=2.0):
