@@ -16,9 +16,10 @@ byte order:
 record; it counts lost records (gaps in ``rdt_sequence`` that no late record
 filled), reordered ones (a record of a gap arriving after a newer one: counted,
 not used), duplicated ones and malformed datagrams (not 36 bytes: dropped; a
-record has no header of its own, its size is what can be checked), and :meth:`NetFTClient.sample` rejects a record older
-than ``max_age_s`` or whose status word has a bit of ``status_mask`` set
-(docs/design.md, "The Net F/T source").
+record has no header of its own, its size is what can be checked), and
+:meth:`NetFTClient.sample` rejects a record older than ``max_age_s`` or whose
+status word has a bit of ``status_mask`` set (docs/design.md, "The Net F/T
+source").
 """
 
 from collections import deque
