@@ -1,7 +1,7 @@
 """``chisel netft-sim``: a simulated ATI Net F/T speaking RDT over UDP (no sensor needed).
 
 Run it, then the force sensor with ``source: netft`` and ``netft.address`` /
-``netft.port`` pointing at it (docs/graph.md, *With a real sensor*).
+``netft.port`` pointing at it (README.md, "Connecting a real ATI Net F/T").
 """
 
 import errno
