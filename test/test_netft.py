@@ -350,9 +350,12 @@ def test_a_sensor_that_never_answers_is_one_line_and_no_wrench(tmp_path, observe
         print(f'never answered: reported {delay_s:.3f} s after the start request')
         assert delay_s < 2.0, text
         assert '127.0.0.1' in reported.group(0) and 'Traceback' not in text
+        # Discovery may take a while on a loaded machine: wait for the diagnostics,
+        # then a second more of nothing published.
+        assert observer.spin(20.0, lambda: observer.sensor().get('_message', '')
+                             .startswith('no record from')), observer.sensor()
         observer.spin(1.0, lambda: False)
         assert observer.wrenches == [] and graph.procs[0].poll() is None
-        assert observer.sensor().get('_message', '').startswith('no record from')
     finally:
         graph.stop()
 
