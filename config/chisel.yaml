@@ -12,7 +12,7 @@
 
 /chisel/force_sensor:
   ros__parameters:
-    source: scenario               # scenario | bag (operator replay)
+    source: scenario               # scenario | bag (operator replay) | netft (a real sensor)
     scenario_file: config/scenarios/default.yaml
     frame_id: force_sensor
     # The sensor's own dynamics, every effect off: the paper's ideal sensor
@@ -29,6 +29,15 @@
       window_samples: 200
       max_speed_m_s: 0.001
       max_rate_rad_s: 0.01
+    netft:                         # source: netft, an ATI Net F/T (docs/design.md)
+      address: 192.168.1.1         # ATI's factory default
+      port: 49152
+      counts_per_force: 1000000.0  # the calibration's (the sensor's web page)
+      counts_per_torque: 1000000.0
+      status_mask: 4294967295      # reject a record with any status bit set
+      answer_timeout_s: 1.0
+    watchdog:                      # a Net F/T record older than this is not published:
+      timeout_s: 0.003             # the controller's watchdog.timeout_s, the same value
 
 /chisel/virtual_model:
   ros__parameters:
@@ -101,7 +110,7 @@
       velocity_limit_rad_s: 20.61  # 1181 deg/s
     switch_ramp_s: 0.05
     watchdog:
-      timeout_s: 0.003
+      timeout_s: 0.003             # the force sensor's (source: netft) must be the same
 
 /chisel/drive_sim:
   ros__parameters:
