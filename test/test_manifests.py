@@ -3,7 +3,7 @@
 Imports are read with ``ast`` from each package's modules (exec_depend) and from
 its tests (exec_depend or test_depend); each third-party or ROS import must map,
 through the explicit table below, to a rosdep key the manifest declares. The
-keys of mcap, python-control and rosbags are pip keys (``python3-<name>-pip``),
+keys of mcap, python-control, rosbags and foxglove-sdk are pip keys (``python3-<name>-pip``),
 see docs/design.md, "Package manifests".
 """
 
@@ -34,6 +34,7 @@ ROSDEP_KEYS = {
     'rosbags': 'python3-rosbags-pip',
     'dask': 'python3-dask',
     'distributed': 'python3-distributed-pip',
+    'foxglove': 'python3-foxglove-sdk-pip',
     'rclpy': 'rclpy',
     'ament_index_python': 'ament_index_python',
     'builtin_interfaces': 'builtin_interfaces',

@@ -46,6 +46,7 @@ setup(
     entry_points={
         'console_scripts': [
             'container = chisel_bringup.container:main',
+            'foxglove_bridge = chisel_bringup.foxglove_bridge:main',
         ],
     },
 )

@@ -2,11 +2,11 @@
 
 ``ros2 run chisel_bringup container --ros-args --params-file config/chisel.yaml``
 runs the four nodes of the graph (and, with ``--nodes ...,recorder``, the
-recorder) as a ROS 2 component container does: the same node classes, names,
-parameters and topics as the separate executables, one process, one
-``EventsExecutor``. In realtime mode the executor's thread runs under
-SCHED_FIFO with memory locked where the OS permits (one log line says what was
-set; ``CHISEL_RT_PRIORITY=0`` turns it off).
+recorder; with ``...,foxglove_bridge``, the live view) as a ROS 2 component
+container does: the same node classes, names, parameters and topics as the
+separate executables, one process, one ``EventsExecutor``. In realtime mode
+the executor's thread runs under SCHED_FIFO with memory locked where the OS
+permits (one log line says what was set; ``CHISEL_RT_PRIORITY=0`` turns it off).
 
 Why (docs/graph.md, "Deployment shapes"): on two cores each 1 kHz link between
 processes costs about a third of a core before any computation. In one process
@@ -20,9 +20,11 @@ import sys
 
 __all__ = ['NODE_NAMES', 'node_classes', 'main']
 
-#: Nodes the container can hold, in construction order (the recorder first,
-#: so it is matched before data flows; the drive last, it starts the clock).
-NODE_NAMES = ('recorder', 'virtual_model', 'admittance', 'force_sensor', 'drive_sim')
+#: Nodes the container can hold, in construction order (the recorder and the
+#: live view's bridge first, so they are matched before data flows; the drive
+#: last, it starts the clock).
+NODE_NAMES = ('recorder', 'foxglove_bridge', 'virtual_model', 'admittance', 'force_sensor',
+              'drive_sim')
 
 #: What the container runs by default: the four nodes of the graph.
 DEFAULT_NODES = ('virtual_model', 'admittance', 'force_sensor', 'drive_sim')
@@ -36,7 +38,10 @@ def node_classes():
     from chisel_virtual_model.virtual_model_node import VirtualModelNode
 
     from chisel_bag.recorder_node import RecorderNode
-    return {'recorder': RecorderNode, 'virtual_model': VirtualModelNode,
+
+    from .foxglove_bridge import FoxgloveBridgeNode
+    return {'recorder': RecorderNode, 'foxglove_bridge': FoxgloveBridgeNode,
+            'virtual_model': VirtualModelNode,
             'admittance': AdmittanceNode, 'force_sensor': ForceSensorNode,
             'drive_sim': DriveSimNode}
 

@@ -58,6 +58,7 @@ from chisel_drive_sim.parameters import reads_force
 from chisel_force_sensor.operator import load_operator
 from chisel_force_sensor.recorded import read_bag_wrenches
 
+from .live import BRIDGE_NODE, with_bridge
 from .supervise import cpu_time_s, signals_deferred, sigterm_raises, stop_processes
 
 __all__ = ['GraphError', 'GraphResult', 'FloorResult', 'NODES', 'SHAPES', 'SIDES',
@@ -176,7 +177,7 @@ def _write_overrides(path, params):
 def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
               out_dir='graph_run', *, duration_s=None, extra_params=None, timeout_s=120.0,
               env=None, on_started=None, margin_s=2.0, force_bag=None, shape='container',
-              recorder='composed', netns=None, axes=None, device=None):
+              recorder='composed', netns=None, axes=None, device=None, live_port=None):
     """Start the graph, run the scenario to its end, stop everything, return the result.
 
     Parameters
@@ -221,6 +222,9 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         A device file (``config/devices/*.yaml``): a second parameter file of the
         drive and the sensor, after the config and before the run's overrides
         (docs/design.md, *Device files*).
+    live_port : int, optional
+        The live view: a ``foxglove_bridge`` on this port beside the recorder
+        (:func:`~chisel_bringup.live.with_bridge`; docs/graph.md, "Live view").
 
     Returns
     -------
@@ -292,6 +296,8 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                                       start_barrier=ends)
     else:
         params['force_sensor'].update(start_barrier=ends, start_delay_s=0.5)
+    if live_port is not None:
+        params['foxglove_bridge'] = dict(common, port=int(live_port))
     if axes is not None:
         for values in params.values():
             values['axes'] = axes
@@ -303,6 +309,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     result = GraphResult(bag_dir=bag_dir, out_dir=out_dir, mode=mode, controller=controller,
                          num_samples=n)
     launches = _launches(shape, recorder, two_hosts=netns is not None)
+    launches = with_bridge(launches, shape) if live_port is not None else launches
     # The process holding the recorder ends the run (the recorder is done).
     finisher = next(name for name, nodes in launches if 'recorder' in nodes)
     link_at_start = _link_counters(netns)
@@ -320,7 +327,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                         # intra-process subscribers: every link over DDS.
                         args += ['--intra-process', 'off']
                 else:
-                    package, exe, _ = next(entry for entry in NODES if entry[2] == name)
+                    package, exe, _ = next(e for e in NODES + (BRIDGE_NODE,) if e[2] == name)
                     args = [executable(package, exe)]
                 args.append('--ros-args')
                 if name != 'recorder':
@@ -339,7 +346,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                 nice = (lambda: os.nice(RECORDER_NICE)) if name == 'recorder' else None
                 proc_env = env
                 if netns is not None:
-                    side = SIDES[nodes[0]]
+                    side = SIDES.get(nodes[0], 'a')  # the bridge: beside the recorder
                     args = netns.command(side, args)
                     proc_env = two_host_env(env, netns.addresses[netns.peer(side)])
                 with signals_deferred():  # a started process is always in procs

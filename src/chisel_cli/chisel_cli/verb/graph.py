@@ -3,9 +3,10 @@
 from chisel_analysis.report import format_analysis, format_comparisons
 from chisel_analysis.timing import format_timing
 from chisel_bringup.graph import SHAPES
+from chisel_bringup.live import DEFAULT_PORT, port_in_use
 
 from ..graph_runs import add_netns_arguments, run_and_summarize, two_hosts
-from ..options import (DEFAULT_SCENARIO, add_axes_argument, add_config_argument,
+from ..options import (DEFAULT_SCENARIO, UserError, add_axes_argument, add_config_argument,
                        add_device_argument,
                        add_controller_argument, add_scenario_argument, expand_controllers,
                        require_empty_dir)
@@ -33,6 +34,32 @@ def add_arguments(parser):
                         ' (default %(default)s)')
     add_axes_argument(parser)
     add_netns_arguments(parser)
+    add_live_arguments(parser)
+
+
+def add_live_arguments(parser):
+    """Add ``--live`` and ``--live-port``: the live view (docs/graph.md, "Live view")."""
+    parser.add_argument('--live', action='store_true',
+                        help='serve the topics to Foxglove while the graph runs (a'
+                        ' foxglove_bridge beside the recorder; Foxglove app: open connection'
+                        ' ws://localhost:PORT, import share/chisel_bringup/config/foxglove/'
+                        'chisel_layout.json)')
+    parser.add_argument('--live-port', type=int, default=DEFAULT_PORT, metavar='PORT',
+                        help='with --live: the WebSocket port (default %(default)s)')
+
+
+def live_port(args):
+    """Return the run's live-view port (``--live``) or ``None``; a taken port is a UserError."""
+    if not args.live:
+        return None
+    if not 1 <= args.live_port <= 65535:
+        raise UserError(f'--live-port: must be in [1, 65535], got {args.live_port}')
+    reason = port_in_use(args.live_port)
+    if reason is not None:
+        raise UserError(f'--live-port: {reason}')
+    print(f'live view: ws://localhost:{args.live_port} (Foxglove app: Open connection >'
+          ' Foxglove WebSocket)', flush=True)
+    return args.live_port
 
 
 def _format_link(link, netns):
@@ -47,6 +74,7 @@ def main(args):
     """Run the graph on a scenario with one, the paper's two or all three controllers."""
     controllers = expand_controllers(args.controller)
     out = require_empty_dir(args.out)
+    port = live_port(args)
     analyses = {}
     with two_hosts(args) as netns:
         for controller in controllers:
@@ -54,7 +82,7 @@ def main(args):
             result, analysis, timing = run_and_summarize(
                 args.config, args.scenario, controller, args.mode, run_dir, args.duration,
                 args.force_bag, shape=args.shape, netns=netns, axes=args.axes,
-                device=args.device)
+                device=args.device, live_port=port)
             analyses[controller] = analysis
             print(f'== chisel graph --mode {args.mode} --controller {controller}: bag'
                   f' {result.bag_dir}')

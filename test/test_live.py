@@ -1,0 +1,208 @@
+"""The live view (docs/graph.md, "Live view"), through Foxglove's own client library.
+
+``test/live_client/client.mjs`` (``@foxglove/ws-protocol``, pinned in its
+package-lock.json; installed here with ``npm ci`` if ``make test`` has not)
+subscribes to every channel the bridge advertises and prints what it receives.
+The CDR bytes are decoded by rosbags from the advertised schema text, and
+compared with what the graph's own recorder wrote in the same run (read with
+rosbags as well). A second client sends bytes that are no protocol message:
+it is disconnected with a log line, and the run goes on.
+"""
+
+import base64
+import json
+from pathlib import Path
+import shutil
+import socket
+import subprocess
+import threading
+import time
+
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+
+from chisel_bringup.graph import run_graph
+from chisel_bringup.live import LIVE_TOPICS, port_in_use, with_bridge
+from chisel_common import topics
+
+WORKSPACE = Path(__file__).resolve().parents[1]
+CLIENT_DIR = WORKSPACE / 'test' / 'live_client'
+CONFIG = WORKSPACE / 'config' / 'chisel.yaml'
+SCENARIO = WORKSPACE / 'config' / 'scenarios' / 'default.yaml'
+SIGNALS = topics.GRAPH_TOPICS
+
+
+@pytest.fixture(scope='module')
+def node_client():
+    """``[node, client.mjs]``, with the pinned packages installed (``npm ci``) if missing."""
+    node, npm = shutil.which('node'), shutil.which('npm')
+    if node is None or npm is None:
+        pytest.skip('node and npm are needed for the Foxglove client library')
+    if not (CLIENT_DIR / 'node_modules' / '@foxglove' / 'ws-protocol').is_dir():
+        subprocess.run([npm, 'ci', '--prefix', str(CLIENT_DIR), '--no-audit', '--no-fund'],
+                       check=True, capture_output=True, timeout=300)
+    return [node, str(CLIENT_DIR / 'client.mjs')]
+
+
+def free_port():
+    """Return a TCP port nothing listens on now."""
+    with socket.socket() as sock:
+        sock.bind(('127.0.0.1', 0))
+        return sock.getsockname()[1]
+
+
+def split_definition(text):
+    """``{type: .msg text}`` of a ros2msg schema (the root first, then its ``MSG:`` sections)."""
+    sections = text.split('\n' + '=' * 80 + '\n')
+    out = {None: sections[0]}
+    for section in sections[1:]:
+        header, _, body = section.partition('\n')
+        assert header.startswith('MSG: ')
+        out[header[len('MSG: '):]] = body
+    return out
+
+
+def typestore_of(channels):
+    """A rosbags typestore of the advertised schemas only (nothing built in)."""
+    store = get_typestore(Stores.EMPTY)
+    for ch in channels.values():
+        types = {}
+        for name, text in split_definition(ch['schema']).items():
+            name = name or ch['schemaName']
+            if '/msg/' not in name:
+                name = name.replace('/', '/msg/', 1)
+            types.update(get_types_from_msg(text, name))
+        store.register(types)
+    return store
+
+
+def bag_messages(bag_dir):
+    """``{topic: [raw bytes]}`` of a bag, read with rosbags."""
+    out = {}
+    with Reader(bag_dir) as reader:
+        for conn, _, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(bytes(raw))
+    return out
+
+
+def read_lines(proc, sink):
+    for line in proc.stdout:
+        sink.append(json.loads(line))
+
+
+def test_live_view_of_a_realtime_run(node_client, tmp_path):
+    port = free_port()
+    url = f'ws://127.0.0.1:{port}'
+    viewer = subprocess.Popen(node_client + [url, '5'], stdout=subprocess.PIPE, text=True)
+    events = []
+    reader = threading.Thread(target=read_lines, args=(viewer, events), daemon=True)
+    reader.start()
+    garbage = []
+
+    def on_started(procs):
+        # The bad client connects once the viewer streams: it must not stop it.
+        def run():
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline and sum(
+                    e['event'] == 'message' for e in list(events)) < 500:
+                time.sleep(0.05)
+            proc = subprocess.run(node_client + [url, '3', 'garbage'], capture_output=True,
+                                  text=True, timeout=60)
+            garbage.extend(json.loads(line) for line in proc.stdout.splitlines())
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
+        garbage.append(thread)
+
+    try:
+        result = run_graph(CONFIG, SCENARIO, 'two_dof', 'realtime', tmp_path / 'run',
+                           duration_s=6.0, live_port=port, on_started=on_started)
+        viewer.wait(30)
+        reader.join(5)
+        garbage[0].join(30)
+    finally:
+        viewer.kill()
+    assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
+    log = Path(result.logs['container']).read_text()
+
+    # Every topic advertised once, with its ros2msg schema and the cdr encoding.
+    channels = {e['topic']: e for e in events if e['event'] == 'advertise'}
+    assert sorted(channels) == sorted(LIVE_TOPICS)
+    jazzy = get_typestore(Stores.ROS2_JAZZY)
+    store = typestore_of(channels)
+    for topic, ch in channels.items():
+        assert (ch['encoding'], ch['schemaEncoding']) == ('cdr', 'ros2msg')
+        assert ch['schemaName'] == topics.TOPIC_TYPES[topic]
+        # The schema text describes the type as ROS 2 Jazzy defines it.
+        assert store.fielddefs[ch['schemaName']] == jazzy.fielddefs[ch['schemaName']]
+
+    # Messages at the rate published, each decodable, each the recorder's bytes.
+    messages = {}
+    for e in events:
+        if e['event'] == 'message':
+            messages.setdefault(e['topic'], []).append(e)
+    recorded = bag_messages(result.bag_dir)
+    for topic in SIGNALS:
+        got = messages.get(topic, [])
+        assert len(got) > 500, (topic, len(got))
+        times = [int(e['receive_ns']) for e in got]
+        rate_hz = (len(got) - 1) / ((times[-1] - times[0]) * 1e-9)
+        assert 500.0 < rate_hz < 1500.0, (topic, rate_hz)
+        data = [base64.b64decode(e['data']) for e in got]
+        bag = set(recorded[topic])
+        missing = [d for d in data if d not in bag]
+        assert len(missing) <= 2, (topic, len(missing))  # the run's last ones may not be
+        for raw in data[:: max(1, len(data) // 50)]:
+            store.deserialize_cdr(raw, topics.TOPIC_TYPES[topic])
+    wrenches = [store.deserialize_cdr(base64.b64decode(e['data']), topics.TOPIC_TYPES[
+        topics.WRENCH]) for e in messages[topics.WRENCH]]
+    assert all(w.header.frame_id == topics.SENSOR_FRAME for w in wrenches)
+    assert max(abs(w.wrench.force.y) for w in wrenches) > 1.0  # the operator pushes
+    stamps = [w.header.stamp.sec * 10**9 + w.header.stamp.nanosec for w in wrenches]
+    assert stamps == sorted(stamps)
+    diagnostics = [store.deserialize_cdr(base64.b64decode(e['data']),
+                                         topics.TOPIC_TYPES[topics.DIAGNOSTICS])
+                   for e in messages[topics.DIAGNOSTICS]]
+    names = {s.name for d in diagnostics for s in d.status}
+    assert any('foxglove_bridge' in n for n in names), names
+
+    # The bad client is disconnected (before its own 3 s are up), with a log line...
+    assert [e['event'] for e in garbage[1:]][:2] == ['open', 'close'], garbage
+    assert 'disconnected client 127.0.0.1:' in log and 'no Foxglove WebSocket message' in log
+    # ... and the loop went on: the viewer kept receiving, the bag holds every cycle.
+    assert len(recorded[topics.WRENCH]) >= result.num_samples
+    last = max(int(e['receive_ns']) for e in messages[topics.WRENCH])
+    first = min(int(e['receive_ns']) for e in messages[topics.WRENCH])
+    assert last - first > 3.0e9
+
+
+def test_port_in_use_is_one_line_and_code_2(node_client, tmp_path):
+    from chisel_bringup.graph import executable
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert 'in use' in port_in_use(port)
+        cli = subprocess.run(['chisel', 'graph', '--live', '--live-port', str(port),
+                              '--out', str(tmp_path / 'cli')], capture_output=True,
+                             text=True, timeout=60)
+        assert cli.returncode == 2
+        assert cli.stderr.strip().count('\n') == 0 and 'in use' in cli.stderr, cli.stderr
+        bridge = subprocess.run([executable('chisel_bringup', 'foxglove_bridge'),
+                                 '--ros-args', '-p', f'port:={port}'], capture_output=True,
+                                text=True, timeout=60)
+        assert bridge.returncode == 2
+        assert bridge.stderr.strip().splitlines() == [
+            f'foxglove_bridge: live view: ws://127.0.0.1:{port}: Failed to bind port:'
+            ' Address already in use (os error 98)'], bridge.stderr
+    assert port_in_use(port) is None
+
+
+def test_with_bridge_beside_the_recorder():
+    assert with_bridge([('container', ('recorder', 'drive_sim'))], 'container') == [
+        ('container', ('recorder', 'drive_sim', 'foxglove_bridge'))]
+    assert with_bridge([('operator', ('recorder',)), ('device', ('drive_sim',))],
+                       'container') == [('operator', ('recorder', 'foxglove_bridge')),
+                                        ('device', ('drive_sim',))]
+    assert with_bridge([('recorder', ('recorder',))], 'processes')[0] == (
+        'foxglove_bridge', ('foxglove_bridge',))
