@@ -17,7 +17,7 @@ RUN := source $(VENV)/bin/activate && source install/setup.bash &&
 
 SOURCES := $(shell find src -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' | sort)
 
-.PHONY: demo test build venv bench bags clean
+.PHONY: demo test build venv bench bags clean live-client
 
 venv: $(STAMP)
 
@@ -41,7 +41,19 @@ install/.built: $(STAMP) $(SOURCES)
 demo: build
 	$(RUN) chisel demo --out $(OUT)
 
-test: build
+# test/test_live.py's Foxglove client library (@foxglove/ws-protocol, pinned in
+# test/live_client/package-lock.json; node_modules/ is not in git). Without node the
+# test is skipped (and says so); with node, npm must install it.
+LIVE_CLIENT := test/live_client/node_modules/.package-lock.json
+
+live-client: $(LIVE_CLIENT)
+
+$(LIVE_CLIENT): test/live_client/package.json test/live_client/package-lock.json
+	if command -v node >/dev/null; then \
+		npm ci --prefix test/live_client --no-audit --no-fund --loglevel=error; \
+	else echo 'make test: no node: test/test_live.py will be skipped'; fi
+
+test: build $(LIVE_CLIENT)
 	$(RUN) colcon test --return-code-on-test-failure --event-handlers console_direct- \
 		--pytest-args -q -p no:cacheprovider
 	$(RUN) colcon test-result --verbose

@@ -35,13 +35,27 @@ SIGNALS = topics.GRAPH_TOPICS
 
 @pytest.fixture(scope='module')
 def node_client():
-    """``[node, client.mjs]``, with the pinned packages installed (``npm ci``) if missing."""
-    node, npm = shutil.which('node'), shutil.which('npm')
-    if node is None or npm is None:
-        pytest.skip('node and npm are needed for the Foxglove client library')
-    if not (CLIENT_DIR / 'node_modules' / '@foxglove' / 'ws-protocol').is_dir():
-        subprocess.run([npm, 'ci', '--prefix', str(CLIENT_DIR), '--no-audit', '--no-fund'],
-                       check=True, capture_output=True, timeout=300)
+    """``[node, client.mjs]``, with the pinned packages installed (``npm ci``) if missing.
+
+    Skipped only where there is no node (``make test`` says so too); with node,
+    a missing npm or a failed install is a failure, not a skip.
+    """
+    node = shutil.which('node')
+    if node is None:
+        pytest.skip('no node on PATH: the Foxglove client library needs it')
+    lock = json.loads((CLIENT_DIR / 'package-lock.json').read_text())['packages']
+    installed = CLIENT_DIR / 'node_modules' / '@foxglove' / 'ws-protocol' / 'package.json'
+
+    def pinned():
+        return installed.is_file() and json.loads(installed.read_text())['version'] == lock[
+            'node_modules/@foxglove/ws-protocol']['version']
+    if not pinned():
+        npm = shutil.which('npm')
+        assert npm is not None, 'node without npm: cannot install test/live_client'
+        proc = subprocess.run([npm, 'ci', '--prefix', str(CLIENT_DIR), '--no-audit',
+                               '--no-fund'], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+    assert pinned(), 'test/live_client: @foxglove/ws-protocol is not the pinned version'
     return [node, str(CLIENT_DIR / 'client.mjs')]
 
 
