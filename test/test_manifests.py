@@ -35,6 +35,7 @@ ROSDEP_KEYS = {
     'dask': 'python3-dask',
     'distributed': 'python3-distributed-pip',
     'foxglove': 'python3-foxglove-sdk-pip',
+    'tornado': 'python3-tornado',
     'rclpy': 'rclpy',
     'ament_index_python': 'ament_index_python',
     'builtin_interfaces': 'builtin_interfaces',

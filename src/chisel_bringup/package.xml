@@ -22,6 +22,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-tornado</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>builtin_interfaces</test_depend>

@@ -31,6 +31,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # The live view's Foxglove layout (README, "Watching a run live").
+        ('share/' + package_name + '/foxglove', ['foxglove/chisel_layout.json']),
         *config_data_files(),
     ],
     install_requires=['setuptools'],

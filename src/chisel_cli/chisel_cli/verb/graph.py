@@ -42,7 +42,7 @@ def add_live_arguments(parser):
     parser.add_argument('--live', action='store_true',
                         help='serve the topics to Foxglove while the graph runs (a'
                         ' foxglove_bridge beside the recorder; Foxglove app: open connection'
-                        ' ws://localhost:PORT, import share/chisel_bringup/config/foxglove/'
+                        ' ws://localhost:PORT, import share/chisel_bringup/foxglove/'
                         'chisel_layout.json)')
     parser.add_argument('--live-port', type=int, default=DEFAULT_PORT, metavar='PORT',
                         help='with --live: the WebSocket port (default %(default)s)')
