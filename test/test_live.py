@@ -15,6 +15,7 @@ from pathlib import Path
 import shutil
 import socket
 import subprocess
+import sys
 import threading
 import time
 
@@ -220,3 +221,44 @@ def test_with_bridge_beside_the_recorder():
                                         ('device', ('drive_sim',))]
     assert with_bridge([('recorder', ('recorder',))], 'processes')[0] == (
         'foxglove_bridge', ('foxglove_bridge',))
+
+
+def _bench(*args, timeout=600):
+    return subprocess.run([sys.executable, '-m', 'chisel_cli.cli', 'bench', *args],
+                          cwd=WORKSPACE, capture_output=True, text=True, timeout=timeout)
+
+
+def test_bench_live_reports_the_cpu_the_bridge_adds(tmp_path):
+    # The shortest bench the CLI test uses (2 s); the figures are the user's to measure.
+    result = _bench('--live', '--config', str(CONFIG), '--scenario', str(SCENARIO),
+                    '--duration', '2.0', '--repeat', '1', '--json', '--out', str(tmp_path / 'b'))
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(result.stdout)
+    rt, live = figures['realtime'], figures['live']
+    assert figures['settings']['live'] is True
+    client = live['client']
+    # The one client was subscribed to every topic the bridge advertises ...
+    assert client['channels'] == sorted(LIVE_TOPICS) and client['subscribed_all']
+    assert client['cpu_s'] > 0
+    # ... and got the signals at the rate published: one a control period (1 ms).
+    for topic in SIGNALS:
+        got = client['topics'][topic]
+        assert got['messages'] > 1000, (topic, got)
+        assert 500.0 < got['rate_hz'] < 1500.0, (topic, got)
+    assert 50.0 < client['received_percent'] <= 100.0
+    # The bridge's cost: the graph's CPU with it minus without (both runs' own figures).
+    assert live['bridge_cpu_cores_added'] == pytest.approx(live['cpu_cores'] - rt['cpu_cores'])
+    assert live['cpu_cores'] == pytest.approx(
+        sum(live['cpu_s_per_process'].values()) / live['wall_s'])
+    # The loop went on with the client: every sample's cycle is in the bag.
+    assert live['lost_samples'] == 0 and live['sensor_samples'] >= 1500
+    bag = tmp_path / 'b' / 'run1' / 'live'
+    assert len(bag_messages(next(bag.rglob('metadata.yaml')).parent)[topics.WRENCH]) >= \
+        live['sensor_samples']
+
+
+def test_bench_live_refuses_two_hosts(tmp_path):
+    result = _bench('--live', '--netns', '--out', str(tmp_path / 'b'))
+    assert result.returncode == 2
+    assert result.stderr.strip() == ('chisel bench: error: --live: not with --netns (the bench'
+                                     ' client runs on this host)'), result.stderr

@@ -19,6 +19,14 @@ network namespaces of a :class:`~chisel_bringup.netns.NetnsPair` (the floor
 split the same way, so the ratio compares like with like), and each run
 reports the bytes that crossed the veth.
 
+live (``chisel bench --live``)
+    The realtime run once more, with the live view's ``foxglove_bridge``
+    beside the recorder (chisel_bringup.live) and one client
+    (chisel_bringup.live_client, its own process) subscribed to every topic:
+    its figures as realtime's, what the client received, and
+    ``bridge_cpu_cores_added``, the graph's CPU with the bridge minus without
+    (the two runs' ``cpu_cores``; the client's own CPU is reported apart).
+
 compute
     In-process, ROS-free (:func:`chisel_analysis.compute_bench.compute_figures`):
     one cycle's model + law + drive with five axes, compiled and Python, and
@@ -30,17 +38,23 @@ benchmark output, never test assertions (docs/results.md says why).
 Computing here; :func:`format_bench` presents.
 """
 
+import json
 import os
 import signal
+import socket
 import statistics
 import subprocess
 import sys
 
 from chisel_analysis.analysis import compare
 
-from .graph import run_floor
+from chisel_common import topics
 
-__all__ = ['TARGETS', 'COMPUTE_KEYS', 'run_bench_once', 'median_figures', 'format_bench']
+from .graph import run_floor
+from .live import LIVE_TOPICS
+
+__all__ = ['TARGETS', 'COMPUTE_KEYS', 'LiveClientError', 'run_bench_once', 'median_figures',
+           'format_bench']
 
 #: The in-process compute figures of a bench run (chisel_analysis.compute_bench).
 COMPUTE_KEYS = ('compute_us_per_cycle', 'sim_realtime_factor')
@@ -56,6 +70,10 @@ TARGETS = {
 }
 
 _BUSY = 'while True:\n    pass\n'
+
+
+class LiveClientError(RuntimeError):
+    """The ``--live`` run's client failed (one line: its exit code and error)."""
 
 
 def _die_with_parent():
@@ -148,8 +166,54 @@ def _link_figures(link):
     return {side: dict(vars(counters)) for side, counters in link.items()} or None
 
 
+def _free_port():
+    with socket.socket() as sock:
+        sock.bind(('127.0.0.1', 0))
+        return sock.getsockname()[1]
+
+
+def _start_client(port, duration_s):
+    """Start the one live client (it connects once the bridge is up, leaves when it stops)."""
+    return subprocess.Popen([sys.executable, '-m', 'chisel_bringup.live_client',
+                             f'ws://127.0.0.1:{port}', str(duration_s + 120.0), '--wait',
+                             '120'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True, preexec_fn=_die_with_parent)
+
+
+def _client_summary(proc):
+    """Return the client's JSON summary and its CPU seconds (``wait4``: its own rusage)."""
+    out, err = proc.stdout.read(), proc.stderr.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0 or not out.strip():
+        raise LiveClientError(f'live client: exit {proc.returncode}: {err.strip()}')
+    return json.loads(out), usage.ru_utime + usage.ru_stime
+
+
+def _live_figures(result, timing, summary, client_cpu_s, without):
+    """Return the realtime figures with the bridge, the client's counts, the CPU added."""
+    figures = _realtime_figures(result, timing)
+    received = {}
+    for topic, entry in summary['topics'].items():
+        span_s = (entry['last_ns'] - entry['first_ns']) * 1e-9
+        received[topic] = {'messages': entry['messages'], 'bytes': entry['bytes'],
+                           'rate_hz': (entry['messages'] - 1) / span_s if span_s > 0 else None}
+    samples = timing.sensor_samples or 1
+    wrench = received.get(topics.WRENCH, {}).get('messages', 0)
+    figures['client'] = {
+        'channels': sorted(ch['topic'] for ch in summary['channels']),
+        'subscribed_all': sorted(ch['topic'] for ch in summary['channels'])
+        == sorted(LIVE_TOPICS),
+        'topics': received, 'cpu_s': client_cpu_s,
+        # Of the sensor's samples, the share whose wrench reached the client.
+        'received_percent': 100.0 * wrench / samples,
+    }
+    figures['bridge_cpu_cores_added'] = figures['cpu_cores'] - without['cpu_cores']
+    return figures
+
+
 def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, shape,
-                   summarize, netns=None, axes=None, device=None):
+                   summarize, netns=None, axes=None, device=None, live=False):
     """One floor, one realtime and one lock-step run; return their figures.
 
     ``summarize`` is the CLI's ``run_and_summarize`` (runs the graph, reads
@@ -158,6 +222,8 @@ def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, sha
     graph's axes (default: the config file's); the floor relays three-axis
     messages either way (its bytes differ by 16 per message). ``device``: a
     device file for the realtime and lock-step runs (the floor has no device).
+    ``live``: the realtime run once more with the live view and one client
+    (the module's "live").
     """
     # numba (about 0.8 s to import): not at the top, `chisel --help` imports this module.
     from chisel_analysis.compute_bench import compute_figures
@@ -174,6 +240,19 @@ def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, sha
                                             out_dir / 'realtime', duration_s, shape=shape,
                                             extra_params=extra, netns=netns, axes=axes,
                                             device=device)
+        if live:
+            port = _free_port()
+            client = _start_client(port, duration_s)
+            try:
+                rt_live, _, timing_live = summarize(
+                    config, scenario, 'two_dof', 'realtime', out_dir / 'live', duration_s,
+                    shape=shape, extra_params=extra, netns=netns, axes=axes, device=device,
+                    live_port=port)
+            except BaseException:
+                os.killpg(client.pid, signal.SIGKILL)
+                client.wait()
+                raise
+            summary, client_cpu_s = _client_summary(client)
     finally:
         _stop_load(busy)
     ls, ls_analysis, _ = summarize(config, scenario, 'two_dof', 'lockstep',
@@ -190,6 +269,8 @@ def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, sha
         for figures, run in ((realtime, rt), (floor_figures, floor), (lockstep, ls)):
             figures['link'] = _link_figures(run.link)
     figures = {'realtime': realtime, 'floor': floor_figures, 'lockstep': lockstep}
+    if live:
+        figures['live'] = _live_figures(rt_live, timing_live, summary, client_cpu_s, realtime)
     figures.update(compute_figures(config, scenario, axes=5))
     return figures
 
@@ -213,7 +294,7 @@ def median_figures(runs):
             return first
         return _median(items)
     keys = ('realtime', 'floor', 'lockstep') + tuple(
-        k for k in COMPUTE_KEYS if any(k in run for run in runs))
+        k for k in ('live',) + COMPUTE_KEYS if any(k in run for run in runs))
     return {key: merge([run.get(key) for run in runs]) for key in keys}
 
 
@@ -232,7 +313,7 @@ def _hosts(settings):
 def format_bench(figures):
     """Return the bench table as text."""
     rt, fl, lk = figures['realtime'], figures['floor'], figures['lockstep']
-    compute = _compute_lines(figures)
+    compute = _compute_lines(figures) + _live_lines(figures.get('live'))
     settings = figures.get('settings', {})
     lines = [f"chisel bench: median of {settings.get('repeat', 1)} runs of"
              f" {settings.get('duration_s', 0):g} s, {settings.get('shape', '')} shape,"
@@ -272,6 +353,28 @@ def format_bench(figures):
                  f" {1.0 / rt.get('control_period_s', 0.001):.0f})")
     lines.extend(compute)
     return '\n'.join(lines)
+
+
+def _live_lines(live):
+    """Return the ``--live`` lines: the bridge's CPU, the loop with it, what the client got."""
+    if not live:
+        return []
+    client = live.get('client') or {}
+    rates = [t.get('rate_hz') for t in (client.get('topics') or {}).values()]
+    rates = [r for r in rates if r is not None]
+    cpu = ', '.join(f'{n} {c:.2f}' for n, c in (live.get('cpu_s_per_process') or {}).items())
+    return [
+        f"live view (foxglove_bridge + 1 client on {len(client.get('channels') or [])}"
+        f" topics): CPU the bridge adds {_fmt(live.get('bridge_cpu_cores_added'))} cores"
+        f" (graph {_fmt(live.get('cpu_cores'))} with it; client's own"
+        f" {_fmt(client.get('cpu_s'), 2)} s)",
+        f"  with the bridge: p99 {_fmt(live.get('latency_p99_ms'))} ms, p99.9"
+        f" {_fmt(live.get('latency_p99.9_ms'))} ms, stale {_fmt(live.get('stale_percent'))} %,"
+        f" lost {live.get('lost_samples')}, late ticks {_fmt(live.get('late_tick_percent'))} %;"
+        f" CPU s per process: {cpu}",
+        f"  client received {_fmt(client.get('received_percent'), 1)} % of the wrenches,"
+        f" {_fmt(min(rates) if rates else None, 0)}-{_fmt(max(rates) if rates else None, 0)}"
+        f" messages/s per topic"]
 
 
 def _compute_lines(figures):

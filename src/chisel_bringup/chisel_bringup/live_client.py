@@ -3,10 +3,11 @@
 ``python -m chisel_bringup.live_client ws://127.0.0.1:8765 SECONDS [--advertised-only]``
 is the one client of ``chisel bench --live``: it connects (again every 0.1 s
 until the server is up, at most ``--wait`` seconds), subscribes to every
-advertised channel, counts messages and bytes per topic for ``SECONDS``, and
-prints one JSON object: ``{"channels": [advertised channel, ...], "topics":
-{topic: {"messages", "bytes", "first_ns", "last_ns"}}, "error": null}``. With
-``--advertised-only`` it leaves as soon as the channels are advertised.
+advertised channel, counts messages and bytes per topic for ``SECONDS`` (or
+until the server closes, the end of a run), and prints one JSON object:
+``{"channels": [advertised channel, ...], "topics": {topic: {"messages",
+"bytes", "first_ns", "last_ns"}}, "error": null, "closed_by_server": bool}``.
+With ``--advertised-only`` it leaves as soon as the channels are advertised.
 
 The protocol (Foxglove WebSocket protocol v1, the subprotocol foxglove-sdk
 0.30 accepts, ``foxglove.sdk.v1``): the server's JSON ``advertise`` lists the
@@ -57,8 +58,10 @@ async def _watch(url, seconds, advertised_only, wait_s):
             except asyncio.TimeoutError:
                 break
             if frame is None:
-                return {'channels': channels, 'topics': topics,
-                        'error': f'closed by the server ({conn.close_code})'}
+                # The end of a run once subscribed; before, the server refused us.
+                error = None if end is not None else f'closed by the server ({conn.close_code})'
+                return {'channels': channels, 'topics': topics, 'error': error,
+                        'closed_by_server': True}
             if isinstance(frame, bytes):
                 if len(frame) < _HEADER.size or frame[0] != _MESSAGE_DATA:
                     continue
@@ -79,7 +82,8 @@ async def _watch(url, seconds, advertised_only, wait_s):
             new = op.get('channels', [])
             channels.extend(new)
             if advertised_only:
-                return {'channels': channels, 'topics': topics, 'error': None}
+                return {'channels': channels, 'topics': topics, 'error': None,
+                        'closed_by_server': False}
             subscriptions = []
             for ch in new:
                 sub = len(by_subscription) + 1
@@ -91,7 +95,7 @@ async def _watch(url, seconds, advertised_only, wait_s):
                 end = time.monotonic() + seconds
     finally:
         conn.close()
-    return {'channels': channels, 'topics': topics, 'error': None}
+    return {'channels': channels, 'topics': topics, 'error': None, 'closed_by_server': False}
 
 
 def watch(url, seconds, advertised_only=False, wait_s=60.0):

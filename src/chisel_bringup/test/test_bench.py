@@ -41,3 +41,18 @@ def test_compute_figures_are_medians_and_printed():
 def test_without_compute_figures_the_table_has_no_compute_lines():
     text = format_bench(dict(median_figures([_run(1.0, 3, None)]), settings={}))
     assert 'compute per cycle' not in text
+
+
+def test_live_lines_show_the_cpu_the_bridge_adds():
+    run = _run(1.0, 3, None)
+    run['live'] = {'cpu_cores': 0.5, 'bridge_cpu_cores_added': 0.125, 'latency_p99_ms': 0.4,
+                   'latency_p99.9_ms': 0.9, 'stale_percent': 0.0, 'lost_samples': 0,
+                   'late_tick_percent': 0.01, 'cpu_s_per_process': {'container': 5.0},
+                   'client': {'channels': ['/a', '/b'], 'cpu_s': 1.5, 'received_percent': 99.5,
+                              'topics': {'/a': {'rate_hz': 999.0}, '/b': {'rate_hz': 5.0}}}}
+    text = format_bench(dict(median_figures([run]), settings={}))
+    assert ('live view (foxglove_bridge + 1 client on 2 topics): CPU the bridge adds 0.125'
+            ' cores (graph 0.500 with it; client\'s own 1.50 s)') in text
+    assert 'client received 99.5 % of the wrenches, 5-999 messages/s per topic' in text
+    assert 'live view' not in format_bench(dict(median_figures([_run(1.0, 3, None)]),
+                                                settings={}))

@@ -3,7 +3,7 @@
 import json
 from pathlib import Path
 
-from chisel_bringup.bench import format_bench, median_figures, run_bench_once
+from chisel_bringup.bench import LiveClientError, format_bench, median_figures, run_bench_once
 from chisel_bringup.graph import SHAPES
 
 from ..graph_runs import add_netns_arguments, run_and_summarize, two_hosts
@@ -34,6 +34,9 @@ def add_arguments(parser):
                         help='deployment of the realtime graph (default %(default)s)')
     parser.add_argument('--out', default='out/bench')
     parser.add_argument('--json', action='store_true')
+    parser.add_argument('--live', action='store_true',
+                        help='also the realtime run with the live view (foxglove_bridge) and'
+                        ' one client subscribed to every topic: the CPU the bridge adds')
     add_axes_argument(parser)
     add_netns_arguments(parser)
 
@@ -49,6 +52,8 @@ def main(args):
     for path in (args.config, args.scenario) + ((args.device,) if args.device else ()):
         if not Path(path).is_file():
             raise UserError(f'{path}: no such file')
+    if args.live and args.netns:
+        raise UserError('--live: not with --netns (the bench client runs on this host)')
     axes = args.axes or load_config(args.config, device=args.device)['drive_sim']['axes']
     out = require_empty_dir(args.out)
     runs = []
@@ -56,17 +61,20 @@ def main(args):
         for i in range(args.repeat):
             if not args.json:
                 print(f'chisel bench: run {i + 1} of {args.repeat}', flush=True)
-            runs.append(run_bench_once(args.config, args.scenario, out / f'run{i + 1}',
-                                       duration_s=args.duration, load=args.load,
-                                       period_s=args.period, shape=args.shape,
-                                       summarize=run_and_summarize, netns=netns,
-                                       axes=axes, device=args.device))
+            try:
+                runs.append(run_bench_once(args.config, args.scenario, out / f'run{i + 1}',
+                                           duration_s=args.duration, load=args.load,
+                                           period_s=args.period, shape=args.shape,
+                                           summarize=run_and_summarize, netns=netns,
+                                           axes=axes, device=args.device, live=args.live))
+            except LiveClientError as exc:
+                raise UserError(str(exc)) from None
     figures = median_figures(runs)
     figures['settings'] = {'duration_s': args.duration, 'repeat': args.repeat,
                            'load': args.load, 'shape': args.shape,
                            'control_period_s': figures['realtime'].get('control_period_s'),
                            'netns': args.netns, 'netem_delay_ms': args.netem_delay,
-                           'axes': axes, 'device': args.device}
+                           'axes': axes, 'device': args.device, 'live': args.live}
     figures['runs'] = runs
     if args.json:
         print(json.dumps(figures, indent=2))
