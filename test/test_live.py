@@ -1,4 +1,4 @@
-"""The live view (docs/graph.md, "Live view"), through Foxglove's own client library.
+"""The live view (docs/design.md, "Live view"), through Foxglove's own client library.
 
 ``test/live_client/client.mjs`` (``@foxglove/ws-protocol``, pinned in its
 package-lock.json; installed here with ``npm ci`` if ``make test`` has not)

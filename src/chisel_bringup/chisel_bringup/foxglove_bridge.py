@@ -1,4 +1,4 @@
-"""The ``foxglove_bridge`` node: the graph's topics live in Foxglove (docs/graph.md, "Live view").
+"""The ``foxglove_bridge`` node: the graph's topics live in Foxglove (docs/design.md, "Live view").
 
 ``ros2 run chisel_bringup foxglove_bridge --ros-args --params-file config/chisel.yaml``
 (or ``container --nodes ...,foxglove_bridge``, or ``chisel graph --live``) serves

@@ -224,7 +224,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         (docs/design.md, *Device files*).
     live_port : int, optional
         The live view: a ``foxglove_bridge`` on this port beside the recorder
-        (:func:`~chisel_bringup.live.with_bridge`; docs/graph.md, "Live view").
+        (:func:`~chisel_bringup.live.with_bridge`; docs/design.md, "Live view").
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""The live view's Foxglove WebSocket server, without ROS (docs/graph.md, "Live view").
+"""The live view's Foxglove WebSocket server, without ROS (docs/design.md, "Live view").
 
 :class:`LiveServer` wraps a ``foxglove-sdk`` WebSocket server (the role
 ``foxglove_bridge`` plays in C++): one ``ros2msg``/``cdr`` channel a topic, whose
@@ -32,8 +32,8 @@ LIVE_TOPICS = topics.GRAPH_TOPICS + (topics.DIAGNOSTICS, topics.DRIVE_STATUS)
 #: The port Foxglove's app and foxglove_bridge use by default.
 DEFAULT_PORT = 8765
 DEFAULT_HOST = '127.0.0.1'
-#: Messages buffered per client before its oldest are dropped: 0.2 s of the
-#: graph's ~5000 messages/s.
+#: Messages buffered per client before its oldest are dropped: about 0.17 s of
+#: the graph's six 1 kHz signal topics (6000 messages/s).
 DEFAULT_BACKLOG = 1024
 #: ``(package, executable, node name)`` of the bridge (as graph.NODES).
 BRIDGE_NODE = ('chisel_bringup', 'foxglove_bridge', 'foxglove_bridge')

@@ -38,7 +38,7 @@ def add_arguments(parser):
 
 
 def add_live_arguments(parser):
-    """Add ``--live`` and ``--live-port``: the live view (docs/graph.md, "Live view")."""
+    """Add ``--live`` and ``--live-port``: the live view (docs/design.md, "Live view")."""
     parser.add_argument('--live', action='store_true',
                         help='serve the topics to Foxglove while the graph runs (a'
                         ' foxglove_bridge beside the recorder; Foxglove app: open connection'
