@@ -6,12 +6,16 @@ subscribes to every channel the bridge advertises and prints what it receives.
 The CDR bytes are decoded by rosbags from the advertised schema text, and
 compared with what the graph's own recorder wrote in the same run (read with
 rosbags as well). A second client sends bytes that are no protocol message:
-it is disconnected with a log line, and the run goes on.
+it is disconnected with a log line, and the run goes on; a client that reads
+nothing fills its outbox and loses messages, and the loop loses no cycle.
+``chisel bench --live`` runs on the CLI's shortest bench.
 """
 
 import base64
 import json
+import os
 from pathlib import Path
+import re
 import shutil
 import socket
 import subprocess
@@ -23,6 +27,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
+from chisel_analysis.timing import loop_timing
 from chisel_bringup.graph import run_graph
 from chisel_bringup.live import LIVE_TOPICS, port_in_use, with_bridge
 from chisel_common import topics
@@ -262,3 +267,88 @@ def test_bench_live_refuses_two_hosts(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip() == ('chisel bench: error: --live: not with --netns (the bench'
                                      ' client runs on this host)'), result.stderr
+
+
+def _frame(sock):
+    """Read one WebSocket frame from the server (unmasked); return ``(opcode, payload)``."""
+    def exactly(n):
+        data = b''
+        while len(data) < n:
+            chunk = sock.recv(n - len(data))
+            assert chunk, 'server closed'
+            data += chunk
+        return data
+    first, second = exactly(2)
+    length = second & 0x7f
+    if length == 126:
+        length = int.from_bytes(exactly(2), 'big')
+    elif length == 127:
+        length = int.from_bytes(exactly(8), 'big')
+    return first & 0x0f, exactly(length)
+
+
+def _send_text(sock, text):
+    """Send one masked text frame (RFC 6455: a client masks what it sends)."""
+    payload, mask = text.encode(), os.urandom(4)
+    header = bytes([0x81]) + (bytes([0x80 | len(payload)]) if len(payload) < 126 else
+                              bytes([0x80 | 126]) + len(payload).to_bytes(2, 'big'))
+    sock.sendall(header + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
+
+
+def slow_client(port, seconds, out):
+    """Subscribe to every channel, then never read: a client that cannot keep up.
+
+    A plain socket with a small receive buffer (RFC 6455 by hand, so nothing
+    reads on its behalf); ``out`` gets the subscribed topics and what happened.
+    """
+    deadline = time.monotonic() + 60.0
+    while True:
+        try:
+            sock = socket.socket()
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            sock.connect(('127.0.0.1', port))
+            break
+        except OSError:
+            sock.close()
+            assert time.monotonic() < deadline, 'no server'
+            time.sleep(0.1)
+    with sock:
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall((f'GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n'
+                      f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
+                      'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1'
+                      '\r\n\r\n').encode())
+        response = b''
+        while b'\r\n\r\n' not in response:
+            response += sock.recv(1)
+        assert response.startswith(b'HTTP/1.1 101'), response
+        channels = []
+        while len(channels) < len(LIVE_TOPICS):
+            opcode, payload = _frame(sock)
+            if opcode == 1 and json.loads(payload).get('op') == 'advertise':
+                new = json.loads(payload)['channels']
+                _send_text(sock, json.dumps({'op': 'subscribe', 'subscriptions': [
+                    {'id': len(channels) + i, 'channelId': ch['id']}
+                    for i, ch in enumerate(new, 1)]}))
+                channels += new
+        out['topics'] = sorted(ch['topic'] for ch in channels)
+        time.sleep(seconds)  # reads nothing: the server's sends pile up
+
+
+def test_a_client_that_does_not_read_does_not_hold_the_loop(tmp_path):
+    port = free_port()
+    seen = {}
+    thread = threading.Thread(target=slow_client, args=(port, 5.0, seen), daemon=True)
+    thread.start()
+    result = run_graph(CONFIG, SCENARIO, 'two_dof', 'realtime', tmp_path / 'run',
+                       duration_s=4.0, live_port=port)
+    thread.join(30)
+    assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
+    assert seen['topics'] == sorted(LIVE_TOPICS)
+    log = Path(result.logs['container']).read_text()
+    # The server gave up on the client's outbox (its oldest messages are dropped) ...
+    assert re.search(r'outbox for client 127\.0\.0\.1:\d+ full', log), log[-2000:]
+    # ... and the loop went on: every cycle in the bag, none lost.
+    timing = loop_timing(result.bag_dir)
+    assert timing.lost_samples == 0
+    assert len(bag_messages(result.bag_dir)[topics.WRENCH]) >= result.num_samples

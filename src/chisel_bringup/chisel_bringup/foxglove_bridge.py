@@ -50,7 +50,7 @@ BRIDGE_PARAMETERS = graph_parameters(
     ParamSpec('host', DEFAULT_HOST, "Address the server binds to ('0.0.0.0': every"
               ' interface).', read_only=True),
     ParamSpec('message_backlog', DEFAULT_BACKLOG, 'Messages buffered per client; a client'
-              ' that falls behind loses its oldest.', min=1, max=1_000_000, read_only=True),
+              ' that falls behind loses messages.', min=1, max=1_000_000, read_only=True),
     ParamSpec('queue_limit', 5000, 'Messages queued for the server between control cycles;'
               ' beyond, the oldest are dropped (counted on /diagnostics).', min=1,
               max=1_000_000, read_only=True),

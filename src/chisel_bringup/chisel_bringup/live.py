@@ -8,7 +8,7 @@ the serialized bytes as received, no re-encoding. The SDK runs the server on
 threads of its own (a Rust tokio runtime; they take the GIL only to log);
 :meth:`LiveServer.log` hands bytes to it without waiting for any client: each
 client has an outbox of ``message_backlog`` messages, and a client that does
-not keep up loses its oldest messages ("outbox for client ... full" once).
+not keep up loses messages (the SDK logs "outbox for client ... full").
 
 The SDK logs a message that is no protocol message and keeps the client;
 :class:`BadClientGuard` disconnects such a client (one log line), so a broken
@@ -32,7 +32,7 @@ LIVE_TOPICS = topics.GRAPH_TOPICS + (topics.DIAGNOSTICS, topics.DRIVE_STATUS)
 #: The port Foxglove's app and foxglove_bridge use by default.
 DEFAULT_PORT = 8765
 DEFAULT_HOST = '127.0.0.1'
-#: Messages buffered per client before its oldest are dropped: about 0.17 s of
+#: Messages buffered per client before messages are dropped: about 0.17 s of
 #: the graph's six 1 kHz signal topics (6000 messages/s).
 DEFAULT_BACKLOG = 1024
 #: ``(package, executable, node name)`` of the bridge (as graph.NODES).
@@ -123,7 +123,7 @@ class LiveServer:
         0: any free port (:attr:`port` says which).
     host : str
     message_backlog : int
-        Messages buffered per client; when full, the client's oldest are dropped.
+        Messages buffered per client; when full, its messages are dropped.
     name : str
         The server's name, shown by the client.
     emit_line : callable, optional
@@ -167,6 +167,11 @@ class LiveServer:
             foxglove.set_log_level('INFO')
             # context: this server's channels only (not the SDK's global context).
             self._context = foxglove.Context()
+            # The channels before the server: a client connecting at once gets them
+            # all in its first advertisement.
+            self.channels = {t: foxglove.Channel(t, schema=schema, message_encoding='cdr',
+                                                 context=self._context)
+                             for t, schema in schemas.items()}
             self._server = foxglove.start_server(
                 name=name, host=host, port=int(port), context=self._context,
                 message_backlog_size=int(message_backlog))
@@ -177,9 +182,6 @@ class LiveServer:
             raise LiveError(f'live view: ws://{host}:{port}: {text}') from None
         self.port = self.guard.port = self._server.port
         self.host = host
-        self.channels = {t: foxglove.Channel(t, schema=schema, message_encoding='cdr',
-                                             context=self._context)
-                         for t, schema in schemas.items()}
 
     @property
     def url(self):
