@@ -22,7 +22,7 @@ EXECUTABLES = {
     'chisel_drive_sim': ['drive_sim'],
     'chisel_bag': ['recorder'],
     'chisel_analysis': [],
-    'chisel_bringup': ['container'],
+    'chisel_bringup': ['container', 'foxglove_bridge'],
     'chisel_cli': ['chisel'],
     'chisel_common': [],
 }
