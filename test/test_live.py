@@ -348,6 +348,8 @@ def test_a_client_that_does_not_read_does_not_hold_the_loop(tmp_path):
     log = Path(result.logs['container']).read_text()
     # The server gave up on the client's outbox (its oldest messages are dropped) ...
     assert re.search(r'outbox for client 127\.0\.0\.1:\d+ full', log), log[-2000:]
+    # Its backlog failing once it has gone is one line, not one a message.
+    assert log.count('Error sending message to client') <= 1, log[-2000:]
     # ... and the loop went on: every cycle in the bag, none lost.
     timing = loop_timing(result.bag_dir)
     assert timing.lost_samples == 0

@@ -40,6 +40,9 @@ BRIDGE_NODE = ('chisel_bringup', 'foxglove_bridge', 'foxglove_bridge')
 
 _SDK_LOGGER = 'foxglove'
 _INVALID = re.compile(r'Invalid message from (\S+):(\d+): (.*)')
+#: Logged for each message the SDK fails to send to a client that has gone
+#: (a backlog of them once a slow client drops): one line a client is enough.
+_SEND_FAILED = re.compile(r'Error sending message to client (\S+:\d+): ')
 
 
 class LiveError(RuntimeError):
@@ -48,6 +51,9 @@ class LiveError(RuntimeError):
 
 class BadClientGuard(logging.Handler):
     """Passes the SDK's log records on, and disconnects a client that sent no protocol message.
+
+    Of the SDK's "Error sending message to client ..." records only a client's
+    first is passed on.
 
     Parameters
     ----------
@@ -62,12 +68,21 @@ class BadClientGuard(logging.Handler):
         self.port = int(port)
         self._emit_line = emit_line
         self._dropped = set()
+        self._send_failed = set()
         #: Clients disconnected so far (``'host:port'``).
         self.disconnected = []
 
     def emit(self, record):
         """Forward one SDK record; on "Invalid message from HOST:PORT", shut that connection."""
         text = record.getMessage()
+        if text.startswith('Unregistered client '):  # its port may come back
+            self._send_failed.discard(text.removeprefix('Unregistered client ').strip())
+        failed = _SEND_FAILED.match(text)
+        if failed is not None:
+            if failed.group(1) in self._send_failed:
+                return
+            self._send_failed.add(failed.group(1))
+            text += ' (further send errors to this client not logged)'
         match = _INVALID.match(text)
         if match is None:
             self._emit_line(record.levelno, text)
@@ -198,10 +213,12 @@ class LiveServer:
 
     def close(self):
         """Stop the server (idempotent)."""
+        # The server first: what it logs while it stops still goes through the guard
+        # (not to logging's last-resort handler, one bare line a record).
+        self._server.stop()
         if self.guard is not None:
             logging.getLogger(_SDK_LOGGER).removeHandler(self.guard)
             self.guard = None
-        self._server.stop()
 
 
 def with_bridge(launches, shape):
