@@ -146,11 +146,15 @@ def test_realtime_drive_refuses_old_commands_and_follows_fresh_ones(drive):
         assert cmd.spin(30.0, lambda: len(cmd.states) > 50 and cmd.node.count_subscribers(
             topics.COMMAND) > 0), f'no drive: {log.read_text()}'
         cmd.spin(0.5)  # the drive's guard learns who publishes
-        # Fresh: the drive follows.
+        # Fresh: the drive follows. (Once the commands stop, its watchdog may
+        # already have said 'no command' by the time this reads the status.)
+        seen = len(cmd.status)
         last = cmd.command(0.4, SPEED_M_S, lambda now: now)
         assert max(cmd.speed_after(last - 100_000_000)) > 0.9 * SPEED_M_S, \
             (cmd.status, cmd.values)
-        assert cmd.status[-1].startswith('following /stale_test'), cmd.status
+        fresh = cmd.status[seen:] or cmd.status[-1:]
+        assert 'following /stale_test' in fresh, cmd.status
+        assert not any(m.startswith('halted: command ') for m in fresh), cmd.status
         # Falling behind: each stamp advances a tenth of the clock's step, so the
         # age grows by 0.9 ms a millisecond and passes TIMEOUT_S after ~22 ms;
         # they arrive every millisecond, so the watchdog never trips. They ask
