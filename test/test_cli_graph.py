@@ -46,6 +46,23 @@ def test_bench_reports_realtime_beside_its_floor(tmp_path):
     assert len(figures['runs']) == 1 and figures['settings']['shape'] == 'container'
 
 
+def test_bench_processes_shape_reports_its_own_floor(tmp_path):
+    result = _chisel('bench', '--config', str(CONFIG), '--scenario', str(SCENARIO),
+                     '--duration', '2.0', '--repeat', '1', '--json', '--shape', 'processes',
+                     '--out', str(tmp_path / 'b'))
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(result.stdout)
+    rt, floor = figures['realtime'], figures['floor']
+    assert set(floor) == set(rt) - {'outcome', 'control_period_s'}
+    # One floor process per node, named as the graph's processes (the floor records nothing).
+    nodes = {'force_sensor', 'virtual_model', 'admittance', 'drive_sim'}
+    assert set(floor['cpu_s_per_process']) == nodes
+    assert set(rt['cpu_s_per_process']) == nodes | {'recorder'}
+    assert floor['sensor_samples'] >= 1500 and floor['cpu_cores'] > 0
+    assert floor['latency_p50_ms'] <= floor['latency_p99_ms'] <= floor['latency_max_ms']
+    assert figures['settings']['shape'] == 'processes'
+
+
 def test_bench_refuses_bad_options(tmp_path):
     result = _chisel('bench', '--repeat', '0', '--out', str(tmp_path / 'b'))
     assert result.returncode == 2 and result.stderr.strip() == \

@@ -3,9 +3,12 @@
 One bench run is three graph runs of the same length on the same machine:
 
 floor
-    ``container --floor``: the deployed shape's bare chain (same process,
-    names, topics, types, QoS, serialized messages, executor and control loop;
-    no computation, no recording), chisel_bringup.floor.
+    The bare chain of the run's shape (``--shape``): ``container --floor``,
+    one process, or one ``container --floor --nodes NODE`` per node for the
+    processes shape (the same names, topics, types, QoS, serialized messages,
+    executor and control loop as that shape's graph; no computation, no
+    recording), chisel_bringup.floor and chisel_bringup.floor_run. Each shape
+    is compared with its own floor.
 realtime
     The graph in realtime with the recorder, two-DOF control, on the scenario
     (past its end the operator has let go).
@@ -38,7 +41,7 @@ import sys
 
 from chisel_analysis.analysis import compare
 
-from .graph import run_floor
+from .floor_run import run_floor
 
 __all__ = ['TARGETS', 'COMPUTE_KEYS', 'run_bench_once', 'median_figures', 'format_bench']
 
@@ -126,7 +129,8 @@ def _floor_figures(floor):
         'sensor_samples': sensor.get('samples', 0),
         'late_tick_percent': 100.0 * late / (2 * samples),
         'cpu_cores': floor.steady_cpu_s / wall,
-        'cpu_s_per_process': {'container': floor.steady_cpu_s}, 'wall_s': floor.steady_wall_s,
+        'cpu_s_per_process': dict(floor.steady_cpu_s_per_process),
+        'wall_s': floor.steady_wall_s,
     }
 
 
@@ -169,7 +173,7 @@ def run_bench_once(config, scenario, out_dir, *, duration_s, load, period_s, sha
     busy = _start_load(load)
     try:
         floor = run_floor(duration_s, out_dir / 'floor', period_s=period_s or 0.001,
-                          netns=netns)
+                          netns=netns, shape=shape)
         rt, rt_analysis, timing = summarize(config, scenario, 'two_dof', 'realtime',
                                             out_dir / 'realtime', duration_s, shape=shape,
                                             extra_params=extra, netns=netns, axes=axes,
@@ -257,8 +261,11 @@ def format_bench(figures):
             a, b = sorted(link)
             lines.append(f'  veth bytes, {label}: operator -> device {link[a]["tx_bytes"]:.0f},'
                          f' device -> operator {link[b]["tx_bytes"]:.0f}')
-    cpu = ', '.join(f'{n} {c:.2f}' for n, c in (rt.get('cpu_s_per_process') or {}).items())
-    lines.append(f'  realtime CPU s per process over {_fmt(rt.get("wall_s"), 2)} s: {cpu}')
+    for label, figures in (('realtime', rt), ('floor', fl)):
+        cpu = ', '.join(f'{n} {c:.2f}' for n, c in
+                        (figures.get('cpu_s_per_process') or {}).items())
+        lines.append(f'  {label} CPU s per process over {_fmt(figures.get("wall_s"), 2)} s:'
+                     f' {cpu}')
     out = rt.get('outcome') or {}
     lines.append(f"outcome: realtime split on blow {out.get('split_blow')} of"
                  f" {out.get('blows')}, lock-step on blow {out.get('lockstep_split_blow')} of"

@@ -60,8 +60,8 @@ from chisel_force_sensor.recorded import read_bag_wrenches
 
 from .supervise import cpu_time_s, signals_deferred, sigterm_raises, stop_processes
 
-__all__ = ['GraphError', 'GraphResult', 'FloorResult', 'NODES', 'SHAPES', 'SIDES',
-           'executable', 'two_host_env', 'run_graph', 'run_floor', 'summarize']
+__all__ = ['GraphError', 'GraphResult', 'NODES', 'SHAPES', 'SIDES',
+           'executable', 'two_host_env', 'run_graph', 'summarize']
 
 #: (package, executable, node name) in start order; the recorder first, so it
 #: is matched by the time the data flows.
@@ -404,110 +404,6 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
         except Exception:  # noqa: BLE001 - the caller checks the bag; this is informative
             pass
     return result
-
-
-@dataclass
-class FloorResult:
-    """What a floor run (``container --floor``) measured.
-
-    Attributes
-    ----------
-    reports : dict
-        Node name -> its ``floor`` report (chisel_bringup.floor).
-    cpu_s, steady_cpu_s : float
-        CPU time of the process (both, on two hosts) [s]: all of it, and from
-        the first sample on.
-    steady_wall_s : float
-        Wall time from the first sample on [s].
-    log : pathlib.Path
-        The sensor's container's log.
-    link : dict
-        Two hosts: side -> :class:`~chisel_bringup.netns.LinkCounters` over the run.
-    """
-
-    reports: dict
-    cpu_s: float
-    steady_cpu_s: float
-    steady_wall_s: float
-    log: Path
-    link: dict = field(default_factory=dict)
-
-
-def run_floor(duration_s, out_dir, *, period_s=0.001, env=None, timeout_s=60.0, netns=None):
-    """Run the benchmark's floor (the bare chain in one container) for ``duration_s``.
-
-    With ``netns`` (two hosts) the chain is split as the graph is
-    (:data:`SIDES`): the sensor in a container on the operator's side, the
-    other three in one on the device's, over the same link and DDS settings;
-    the reports and CPU times of both are taken together.
-
-    Raises
-    ------
-    GraphError
-        If a container fails or times out.
-    """
-    # rclpy: imported here, the graph runner itself is ROS-free.
-    from .floor import FLOOR_NODES, parse_floor_reports
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if netns is None:
-        sides = {None: ('floor', FLOOR_NODES)}
-    else:
-        sides = {side: (f'floor_{SIDE_NAMES[side]}',
-                        tuple(n for n in FLOOR_NODES if SIDES[n] == side))
-                 for side in sorted(SIDE_NAMES)}
-    procs, logs = {}, {}
-    # The sensor's process ends the run (after its samples); the rest are stopped.
-    finisher = next(side for side, (_, nodes) in sides.items() if 'force_sensor' in nodes)
-    link_at_start = _link_counters(netns)
-    t0 = time.monotonic()
-    cpu_at_start = steady_t0 = None
-    try:
-        for side, (name, nodes) in sides.items():
-            logs[side] = out_dir / f'{name}.log'
-            args = [executable('chisel_bringup', 'container'), '--floor', f'{duration_s:g}',
-                    '--period', f'{period_s:g}', '--nodes', ','.join(nodes)]
-            proc_env = env
-            if netns is not None:
-                args += ['--intra-process', 'off']  # as run_graph's sides
-                args = netns.command(side, args)
-                proc_env = two_host_env(env, netns.addresses[netns.peer(side)])
-            with open(logs[side], 'w') as log, signals_deferred():
-                procs[side] = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
-                                               env=proc_env, start_new_session=True)
-        sensor = procs[finisher]
-        while sensor.poll() is None:
-            if cpu_at_start is None and _log_has(logs[finisher], 'sampling started'):
-                cpu_at_start = {side: cpu_time_s(p.pid) for side, p in procs.items()}
-                steady_t0 = time.monotonic()
-            for side, proc in procs.items():
-                if proc.poll() is not None and side != finisher:
-                    raise GraphError(f'floor container exited early with code'
-                                     f' {proc.returncode}; see {logs[side]}:'
-                                     f' {_tail(logs[side])}')
-            if time.monotonic() - t0 > timeout_s + duration_s:
-                raise GraphError(f'floor run timed out; see {logs[finisher]}')
-            time.sleep(0.05)
-    finally:
-        with signals_deferred():
-            t_end = time.monotonic()
-            stop_processes([p for side, p in procs.items() if side != finisher])
-            stop_processes([p for side, p in procs.items() if side == finisher])
-    for side, proc in procs.items():
-        if proc.returncode != 0:
-            raise GraphError(f'floor container exited with code {proc.returncode}; see'
-                             f' {logs[side]}: {_tail(logs[side])}')
-    reports, cpu, steady_cpu = {}, 0.0, 0.0
-    for side, log_path in logs.items():
-        reports.update(parse_floor_reports(log_path.read_text()))
-        used = _logged_cpu_s(log_path) or 0.0
-        cpu += used
-        steady_cpu += used - ((cpu_at_start or {}).get(side) or 0.0)
-    link = {side: counters - link_at_start[side]
-            for side, counters in _link_counters(netns).items()}
-    return FloorResult(reports, cpu, steady_cpu,
-                       t_end - steady_t0 if steady_t0 is not None else 0.0, logs[finisher],
-                       link)
 
 
 def _link_counters(netns):

@@ -31,7 +31,8 @@ def add_arguments(parser):
     parser.add_argument('--period', type=float, default=None, metavar='S',
                         help="control period (default: the config's); 0.0005 runs at 2 kHz")
     parser.add_argument('--shape', choices=SHAPES, default='container',
-                        help='deployment of the realtime graph (default %(default)s)')
+                        help='deployment of the realtime graph and of its floor (processes: one'
+                        ' process per node, both; default %(default)s)')
     parser.add_argument('--out', default='out/bench')
     parser.add_argument('--json', action='store_true')
     add_axes_argument(parser)
