@@ -335,7 +335,11 @@ class RecorderNode(GraphNode):
 
 def main(args=None):
     """Run the ``recorder`` node (``ros2 run chisel_bag recorder``)."""
-    return process.main(RecorderNode, args=args, name='recorder')
+    # Off the control path, with a deep history: in a process of its own it
+    # runs below the control processes (composed in the container it shares
+    # the loop's thread).
+    return process.main(RecorderNode, args=args, name='recorder',
+                        priority_below=process.OFF_PATH_PRIORITY_BELOW)
 
 
 if __name__ == '__main__':

@@ -35,8 +35,10 @@ from chisel_common.loop import ControlLoop
 from chisel_common.node_params import StartupError
 from chisel_common.params import ParameterError
 
-__all__ = ['make_executor', 'realtime_scheduling', 'DEFAULT_RT_PRIORITY',
-           'REALTIME_SWITCH_INTERVAL_S', 'main', 'run_nodes']
+__all__ = ['make_executor', 'realtime_scheduling', 'middleware_threads_realtime',
+           'DEFAULT_RT_PRIORITY', 'OFF_PATH_PRIORITY_BELOW', 'REALTIME_SWITCH_INTERVAL_S',
+           'MIDDLEWARE_THREAD_PREFIX',
+           'main', 'run_nodes']
 
 
 def make_executor():
@@ -53,20 +55,38 @@ def make_executor():
 #: manager does.
 DEFAULT_RT_PRIORITY = 40
 
+#: SCHED_FIFO priorities a realtime process off the control path runs below
+#: the control processes (the recorder in a process of its own, with its
+#: deep history): still above every normal process on the machine, so a
+#: loaded machine does not starve it, but behind the control loops and
+#: their DDS threads.
+OFF_PATH_PRIORITY_BELOW = 10
+
 #: CPython's GIL switch interval in a realtime process [s] (run_nodes).
 REALTIME_SWITCH_INTERVAL_S = 1e-4
 
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 
+#: Fast DDS names the threads it starts ``dds.<kind>...``: the shared-memory and
+#: UDP receivers (``dds.shm.<port>``, ``dds.udp.<port>``), the timed events
+#: (``dds.ev.<n>``), asynchronous writers (``dds.asyn...``).
+MIDDLEWARE_THREAD_PREFIX = 'dds.'
 
-def realtime_scheduling(priority=None):
+
+def realtime_scheduling(priority=None, below=0):
     """Run the calling thread under SCHED_FIFO with memory locked, where permitted.
+
+    The process's DDS threads run one priority lower
+    (:func:`middleware_threads_realtime`).
 
     Parameters
     ----------
     priority : int, optional
         SCHED_FIFO priority (1-99); ``None`` reads ``CHISEL_RT_PRIORITY``
         (default :data:`DEFAULT_RT_PRIORITY`); 0 leaves scheduling alone.
+    below : int
+        Run this much below ``priority`` (a process off the control path,
+        :data:`OFF_PATH_PRIORITY_BELOW`); at 0 or less, scheduling stays alone.
 
     Returns
     -------
@@ -79,14 +99,17 @@ def realtime_scheduling(priority=None):
         except ValueError:
             return ('CHISEL_RT_PRIORITY must be an integer 0-99:'
                     ' normal scheduling')
+    if priority > 0:
+        priority -= below
     if priority <= 0:
-        return 'realtime scheduling off (priority 0): normal scheduling'
+        return 'realtime scheduling off (priority 0 or below): normal scheduling'
     parts = []
     try:
         # pid 0 is the calling thread: the executor's. Threads started later
         # (a recorder's writer) inherit it unless they lower themselves.
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
         parts.append(f'SCHED_FIFO {min(priority, 99)}')
+        parts.append(middleware_threads_realtime(min(priority, 99) - 1))
     except (PermissionError, OSError, AttributeError) as exc:
         parts.append(f'SCHED_FIFO not permitted ({exc.__class__.__name__}): normal scheduling')
     try:
@@ -104,6 +127,42 @@ def realtime_scheduling(priority=None):
         parts.append(f'memory not locked ({exc})')
     parts.append(_hold_cpu_wakeup_latency())
     return ', '.join(parts)
+
+
+def middleware_threads_realtime(priority):
+    """Run this process's DDS threads under SCHED_FIFO ``priority``; return one line.
+
+    A message from another process reaches the executor's thread through the
+    receiving process's DDS thread (Fast DDS's shared-memory or UDP receiver,
+    which takes the sample and wakes the executor). At normal scheduling that
+    thread waits behind every SCHED_FIFO thread on the machine, the executor's
+    of this process and those of the others, while the executor waits for
+    its data: one process per node on two cores then misses cycles for want
+    of a thread that needs microseconds (docs/results.md, "What each lever
+    bought"). One below the executor's priority: it runs as soon as a CPU has
+    no control loop to run, before any normal thread. ``CHISEL_DDS_PRIORITY``
+    overrides ``priority`` (0: leave the DDS threads alone).
+    """
+    setting = os.environ.get('CHISEL_DDS_PRIORITY')
+    if setting is not None:
+        try:
+            priority = int(setting)
+        except ValueError:
+            return 'CHISEL_DDS_PRIORITY must be an integer 0-99: DDS threads left alone'
+    if priority <= 0:
+        return 'DDS threads left alone'
+    priority = min(priority, 99)
+    done = 0
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            with open(f'/proc/self/task/{tid}/comm') as comm:
+                if not comm.read().startswith(MIDDLEWARE_THREAD_PREFIX):
+                    continue
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            done += 1
+        except OSError:
+            continue  # a thread that ended meanwhile, or not permitted
+    return f'{done} DDS threads SCHED_FIFO {priority}'
 
 
 _CPU_LATENCY_FD = []
@@ -133,7 +192,7 @@ def _hold_cpu_wakeup_latency():
     return f'CPU wake-up latency {latency_us} us requested'
 
 
-def main(node_factory, args=None, name='node'):
+def main(node_factory, args=None, name='node', priority_below=0):
     """Run one node until SIGINT/SIGTERM: the ``demo_nodes_py`` pattern.
 
     Parameters
@@ -148,17 +207,20 @@ def main(node_factory, args=None, name='node'):
         Command-line arguments (``--ros-args ...``); ``None`` means ``sys.argv``.
     name : str
         Prefix of the one-line start-up error when the node has none.
+    priority_below : int
+        As for :func:`run_nodes` (the recorder's process:
+        :data:`OFF_PATH_PRIORITY_BELOW`).
 
     Returns
     -------
     int
         Exit code: 0 after a clean shutdown, 2 after a start-up error.
     """
-    return run_nodes([node_factory], args=args, name=name)
+    return run_nodes([node_factory], args=args, name=name, priority_below=priority_below)
 
 
 def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin=None,
-              intra_process=None):
+              intra_process=None, priority_below=0):
     """Run several nodes in one process under one executor until SIGINT/SIGTERM.
 
     A node process (:func:`main`) runs one; the container
@@ -189,6 +251,9 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         Names of the nodes built here: links between them go past DDS in
         realtime (:class:`~chisel_common.intra_process.IntraProcess`).
         ``None``: DDS for every link.
+    priority_below : int
+        Realtime: run this many SCHED_FIFO priorities below the control
+        loops' (:func:`realtime_scheduling`'s ``below``).
 
     Returns
     -------
@@ -218,7 +283,7 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         for factory in node_factories:
             nodes.append(factory(process_context=context))
         if realtime and any(getattr(n, 'mode', None) == 'realtime' for n in nodes):
-            nodes[0].get_logger().info(realtime_scheduling())
+            nodes[0].get_logger().info(realtime_scheduling(below=priority_below))
             # Another Python thread (the recorder's sync thread) holding the
             # GIL hands it over within this interval (CPython's default: 5 ms).
             sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
