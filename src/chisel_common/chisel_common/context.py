@@ -77,6 +77,8 @@ class ProcessContext:
         def counted(msg):
             loop.activity += 1
             callback(msg)
+        if loop.cpu_account is not None:
+            counted = loop.cpu_account.wrap(f'{node.get_name()} {topic}', counted)
         intra = self.intra_process
         if raw and intra is not None and intra.serves(node, topic):
             intra.add_subscriber(topic, counted, hidden=not guarded)
@@ -94,6 +96,10 @@ class ProcessContext:
         same wake-up, in ``order``.
         """
         if self.loop is not None:
+            account = self.loop.cpu_account
+            if account is not None:
+                name = getattr(callback, '__name__', 'timer')
+                callback = account.wrap(f'{node.get_name()} timer {name}', callback)
             return self.loop.create_timer(period_s, callback, order)
         return _RclTimer(node, period_s, callback)
 

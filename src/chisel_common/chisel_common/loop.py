@@ -7,6 +7,7 @@ together with the node clock helper the 1 kHz paths use.
 import os
 import time
 
+from chisel_common.cpu_account import account_from_env
 from chisel_common.node_params import StartupError
 
 __all__ = ['ControlLoop', 'LoopTimer', 'wake_early_from_env', 'clock_ns']
@@ -85,6 +86,8 @@ class ControlLoop:
         self._idle = []
         #: Subscription callbacks run so far (see :meth:`ProcessContext.subscribe`).
         self.activity = 0
+        #: CPU per callback (``CHISEL_CPU_ACCOUNT``, chisel_common.cpu_account), or None.
+        self.cpu_account = account_from_env()
 
     def create_timer(self, period_s, callback, order=0):
         """Add a :class:`LoopTimer` calling ``callback()`` every ``period_s``."""
@@ -98,6 +101,8 @@ class ControlLoop:
 
         ``work`` should stop at ``until_ns`` (on this loop's clock).
         """
+        if self.cpu_account is not None:
+            work = self.cpu_account.wrap('idle work', work)
         self._idle.append(work)
 
     def fire_due(self, now_ns):
@@ -135,6 +140,16 @@ class ControlLoop:
         """
         clock = self._clock_ns
         busy = 0
+        account = self.cpu_account
+        if account is not None:
+            # The loop's own steps, inclusive of the callbacks they run (not
+            # added to the callbacks' sum): the executor's cost is theirs
+            # minus the subscription callbacks'.
+            executor = _AccountedExecutor(executor, account)
+            running = account.wrap('loop: running()', running, step=True)
+            self.fire_due = account.wrap('loop: fire_due (timers inclusive)', self.fire_due,
+                                         step=True)
+            account.start()
         drain = intra_process.drain if intra_process is not None else (lambda: 0)
         while True:
             nxt = self.fire_due(clock())
@@ -157,6 +172,20 @@ class ControlLoop:
             if wait > 0.0:
                 executor.spin_once(timeout_sec=min(wait, max_wait_s))
             # else: poll (spin_once without waiting) until the deadline passes.
+
+
+class _AccountedExecutor:
+    """An executor whose ``spin_once`` is timed: with and without a wait (CHISEL_CPU_ACCOUNT)."""
+
+    def __init__(self, executor, account):
+        self._zero = account.wrap('loop: spin_once(0) (callbacks inclusive)', executor.spin_once,
+                                  step=True)
+        self._wait = account.wrap('loop: spin_once(wait) (callbacks inclusive)',
+                                  executor.spin_once, step=True)
+
+    def spin_once(self, timeout_sec):
+        """Spin once, timed under the key of a zero or a positive timeout."""
+        return (self._zero if timeout_sec == 0.0 else self._wait)(timeout_sec=timeout_sec)
 
 
 def wake_early_from_env():

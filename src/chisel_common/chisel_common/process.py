@@ -314,6 +314,8 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     finally:
         if nodes:
             nodes[0].get_logger().info(f'cpu time {time.process_time():.3f} s')
+            if loop.cpu_account is not None:
+                nodes[0].get_logger().info(loop.cpu_account.log_line())
         try:
             for node in nodes:
                 close = getattr(node, 'close', None)
