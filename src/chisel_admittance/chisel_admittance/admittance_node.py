@@ -222,8 +222,9 @@ class RealtimeCycle:
             node, self._watchdog_period_s(), self._watchdog, order=2)
 
     def _watchdog_period_s(self, values=None):
-        # Checked every cycle (at least twice per timeout): a stale input is
-        # caught within one period of the timeout.
+        # Checked every cycle (at least twice per timeout) once an input is
+        # overdue (input_arrived postpones the check while they are fresh): a
+        # stale input is caught within one period of the timeout.
         values = values or self._node.params.values
         return min(values['watchdog.timeout_s'] / 2.0, values['control_period_s'])
 
@@ -261,6 +262,13 @@ class RealtimeCycle:
             node.log.info('watchdog: inputs fresh again, the command fades in', throttle_s=1.0)
         node.compute(t_ns, x_ref, ff, self._latest_state)
         node.latency.add((node._now_ns() - t_ns) * 1e-9)
+        # Both inputs are fresh: the watchdog cannot trip before the older one
+        # is timeout_ns old, and its check waits until then. While the inputs
+        # flow it never wakes the process (one wake-up a cycle less with one
+        # process per node, docs/results.md, "Where the processes shape spends
+        # its CPU"); when they stop, it trips within one period of the timeout,
+        # as checking every cycle did.
+        self.watchdog_timer.postpone(min(now, self._latest_state_rx_ns) + int(timeout_ns))
 
     def _on_drive_status(self, msg):
         node = self._node

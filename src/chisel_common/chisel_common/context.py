@@ -127,6 +127,9 @@ class _RclTimer:
         """Stop calling."""
         self._timer.cancel()
 
+    def postpone(self, until_ns):
+        """Do nothing: an rcl timer keeps its period (a node a test builds)."""
+
 
 class GraphNode(Node):
     """An rclpy node of the chisel graph, holding the process context it was handed.

@@ -46,6 +46,17 @@ class LoopTimer:
         """Stop calling."""
         self.cancelled = True
 
+    def postpone(self, until_ns):
+        """Call next at the first deadline at or after ``until_ns`` (never earlier than planned).
+
+        A check that cannot find anything before ``until_ns`` (the
+        controller's watchdog while its inputs are fresh) then costs its
+        process no wake-up of its own; the deadlines stay multiples of the period.
+        """
+        period = self._period_ns
+        if self.deadline_ns is not None and self.deadline_ns < until_ns:
+            self.deadline_ns = -(-int(until_ns) // period) * period
+
 
 class ControlLoop:
     """The periodic callbacks and the idle work of a process, on the executor's thread.

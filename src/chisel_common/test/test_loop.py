@@ -77,3 +77,19 @@ def test_loop_timer_period_can_change():
     timer = loop.create_timer(0.0025, lambda: None)
     timer.timer_period_ns = 1_000_000
     assert timer.timer_period_ns == 1_000_000 and timer.deadline_ns is None
+
+
+def test_a_postponed_timer_skips_its_deadlines_until_then_and_stays_aligned():
+    clock = [0]
+    loop = ControlLoop(clock_ns=lambda: clock[0])
+    fired = []
+    timer = loop.create_timer(0.001, lambda: fired.append(clock[0]))
+    loop.fire_due(clock[0])  # the first deadline is set: 1 ms
+    timer.postpone(3_500_000)
+    assert timer.deadline_ns == 4_000_000  # the first multiple of 1 ms at or after 3.5 ms
+    timer.postpone(2_000_000)
+    assert timer.deadline_ns == 4_000_000  # never earlier than planned
+    for t in range(0, 6_000_001, 250_000):
+        clock[0] = t
+        loop.fire_due(t)
+    assert fired == [4_000_000, 5_000_000, 6_000_000]
