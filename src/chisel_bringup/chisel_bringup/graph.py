@@ -366,8 +366,8 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                         raise GraphError(f'{name} exited early with code {code}; see '
                                          f'{result.logs[name]}: {_tail(result.logs[name])}')
                 if time.monotonic() > deadline:
-                    raise GraphError(f'graph run timed out after {timeout_s:.0f} s; logs in '
-                                     f'{out_dir / "logs"}')
+                    raise GraphError(f'graph run timed out after {deadline - t0:.0f} s; logs'
+                                     f' in {out_dir / "logs"}')
                 time.sleep(0.05)
             result.wall_time_s = time.monotonic() - t0
             if last.returncode != 0:
