@@ -18,6 +18,13 @@ lockstep
     Computes step ``k`` once reference ``k``, feed-forward ``k`` and joint
     state ``k`` are all in.
 
+A managed (lifecycle) node (docs/graph.md, "Managed nodes"): configuring
+creates its publisher, subscriptions and driver; it commands only while
+active. Deactivating publishes one zero command (realtime; the drive then
+decelerates as after a halt) and the command fades in again after
+activation; in lock-step the completed steps wait for activation (the ring
+pauses).
+
 The command of cycle ``k`` carries the stamp of wrench sample ``k``. A command
 is never non-finite: the core returns zero on non-finite input, and the node
 checks again before publishing.
@@ -29,7 +36,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import JointState
 
 from chisel_common import process, topics
-from chisel_common.context import GraphNode
+from chisel_common.context import AUTOSTART, ManagedGraphNode
 from chisel_common.diagnostics import Diagnostics, LatencyStats
 from chisel_common.loop import clock_ns
 from chisel_common.node_params import ParameterHandler
@@ -43,33 +50,28 @@ from .parameters import ADMITTANCE_PARAMETERS, make_admittance_law
 
 __all__ = ['AdmittanceNode', 'RealtimeCycle', 'LockstepCycle', 'DRIVERS', 'main']
 
+NODE_PARAMETERS = ADMITTANCE_PARAMETERS + (AUTOSTART,)
 
-class AdmittanceNode(GraphNode):
+
+class AdmittanceNode(ManagedGraphNode):
     """Runs :class:`~chisel_admittance.admittance_law.AdmittanceLaw` once per cycle.
 
     Built as ``AdmittanceNode(process_context=None, **kwargs)``
-    (:class:`~chisel_common.context.GraphNode`).
+    (:class:`~chisel_common.context.ManagedGraphNode`), unconfigured: its
+    process configures and activates it (``autostart``), or a lifecycle
+    client does.
     """
 
     def __init__(self, process_context=None, **kwargs):
         super().__init__('admittance', process_context, **kwargs)
-        context = self.process_context
         self.law = None
         self.driver = None
-        self.params = ParameterHandler(self, ADMITTANCE_PARAMETERS, self._rebuild)
+        self.pub_command = None
+        self.params = ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
         self._wire = graph_layouts(self.params.values['axes'])
         self._num_axes = len(self._wire.names)
         self._now_ns = clock_ns(self)
-        qos = qos_profile(self.mode)
-        sub_qos = qos_profile(self.mode, subscription=True)
-        self.pub_command = context.publisher(self, JointState, topics.COMMAND, qos)
-        context.subscribe(self, JointState, topics.REFERENCE, self._on_reference, sub_qos,
-                          raw=True)
-        context.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
-                          raw=True)
-        context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
-                          raw=True)
         self._drive = HaltWatch()
         self.drive_halted_cycles = 0
         self.cycles = 0
@@ -86,10 +88,37 @@ class AdmittanceNode(GraphNode):
         self._restart_lead = not engaged
         self._zero = [0.0] * self._num_axes
         self.latency = LatencyStats()
+        Diagnostics(self, self._health, context=self.process_context)
+
+    # ---------------------------------------------------------------- lifecycle
+    def configure_graph(self):
+        """Create the command publisher, the input subscriptions and the driver."""
+        context = self.process_context
+        qos = qos_profile(self.mode)
+        sub_qos = qos_profile(self.mode, subscription=True)
+        self.pub_command = context.publisher(self, JointState, topics.COMMAND, qos)
+        context.subscribe(self, JointState, topics.REFERENCE, self._on_reference, sub_qos,
+                          raw=True)
+        context.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
+                          raw=True)
+        context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
+                          raw=True)
         #: The timing mode's driver: it joins the inputs and decides when
         #: :meth:`compute` runs (and, realtime, the watchdog).
-        self.driver = driver_class(self)
-        Diagnostics(self, self._health, context=context)
+        self.driver = DRIVERS[self.mode](self)
+
+    def activate_graph(self):
+        """Command again (realtime: fading in; lock-step: the steps completed meanwhile)."""
+        self.driver.activate()
+
+    def deactivate_graph(self):
+        """Stop commanding (realtime: one zero command first)."""
+        self.driver.deactivate()
+
+    def release_graph(self):
+        """Drop the driver and the publisher (destroyed)."""
+        self.driver = None
+        self.pub_command = None
 
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
@@ -192,6 +221,10 @@ class AdmittanceNode(GraphNode):
             values[f'latency_{key}_s'] = value
         values['engage_weight'] = self._engage.weight
         values['drive_halted_cycles'] = self.drive_halted_cycles
+        if self.driver is None:
+            return DiagnosticStatus.WARN, 'unconfigured', values
+        if not self.active:
+            return DiagnosticStatus.WARN, 'inactive', values
         if self._tripped:
             return DiagnosticStatus.WARN, f'watchdog: {self._trip_reason}', values
         if self._drive.halted:
@@ -237,8 +270,21 @@ class RealtimeCycle:
         self._latest_state = x_d
         self._latest_state_rx_ns = self._node._now_ns()
 
+    def activate(self):
+        """Command again: from zero, fading in (the phase lead restarts)."""
+
+    def deactivate(self):
+        """Command zero once, now; fade in after the next activation."""
+        node = self._node
+        node._engage.disengage()
+        node._restart_lead = True
+        self._last_input_rx_ns = None  # the watchdog waits for inputs again
+        node.pub_command.publish(command_bytes(node._now_ns(), node._zero, node._wire.command))
+
     def input_arrived(self, name, t_ns, value):
         """Compute once the reference and feed-forward of ``t_ns`` are in, if fresh."""
+        if not self._node.active:
+            return
         ready = self._join.put(name, t_ns, value)
         if not ready:
             return
@@ -273,8 +319,8 @@ class RealtimeCycle:
         node._drive.update(following, msg.message, node._now_ns())
 
     def _watchdog(self):
-        if self._last_input_rx_ns is None:
-            return  # not started: the drive holds zero on its own
+        if self._last_input_rx_ns is None or not self._node.active:
+            return  # not started (or inactive): the drive holds zero on its own
         node = self._node
         now = node._now_ns()
         timeout_ns = node.params.values['watchdog.timeout_s'] * 1e9
@@ -295,6 +341,16 @@ class LockstepCycle:
     def __init__(self, node):
         self._node = node
         self._join = StampJoin(('state', 'reference', 'feedforward'), newest_only=False)
+        self._waiting = []
+
+    def activate(self):
+        """Compute the steps completed while inactive, in order."""
+        waiting, self._waiting = self._waiting, []
+        for t, (x_d, x_ref, ff) in waiting:
+            self._node.compute(t, x_ref, ff, x_d)
+
+    def deactivate(self):
+        """Pause: completed steps wait for activation."""
 
     def parameters_changed(self, values, changed):
         """Do nothing: lock-step has no timers to follow a change."""
@@ -306,7 +362,10 @@ class LockstepCycle:
     def input_arrived(self, name, t_ns, value):
         """Compute every step that input ``name`` of ``t_ns`` completes."""
         for t, (x_d, x_ref, ff) in self._join.put(name, t_ns, value):
-            self._node.compute(t, x_ref, ff, x_d)
+            if self._node.active:
+                self._node.compute(t, x_ref, ff, x_d)
+            else:
+                self._waiting.append((t, (x_d, x_ref, ff)))
 
 
 #: The driver of each timing mode.

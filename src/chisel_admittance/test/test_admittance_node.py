@@ -15,6 +15,7 @@ def node():
     from chisel_admittance.admittance_node import AdmittanceNode
     rclpy.init(args=['--ros-args', '-p', 'timing_mode:=realtime'])
     n = AdmittanceNode()
+    n.trigger_configure()  # a managed node built here starts unconfigured
     try:
         yield n
     finally:

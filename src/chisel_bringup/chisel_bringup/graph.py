@@ -266,8 +266,10 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                              **({'source': 'bag', 'bag_path': str(force_bag)}
                                 if force_bag is not None else {})),
         'virtual_model': dict(common),
-        'admittance': dict(common, controller=controller),
-        'drive_sim': dict(common),
+        # The managed nodes: their processes configure and activate them
+        # (docs/graph.md, "Managed nodes"), whatever the config file says.
+        'admittance': dict(common, controller=controller, autostart=True),
+        'drive_sim': dict(common, autostart=True),
         'recorder': dict(common, output_dir=str(bag_dir), stop_after_cycles=n,
                          custom_data=';'.join(f'{k}={v}' for k, v in bag_custom_data(
                              config, controller, f'chisel graph --mode {mode}').items())

@@ -9,14 +9,26 @@ publishers, subscriptions and periodic callbacks through the context, so what
 the process gives it decides how they are made, and nothing else does.
 """
 
+import collections
+
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 
 from chisel_common.intra_process import IntraProcessPublisher, ServedSubscription
 from chisel_common.node_log import NodeLog
-from chisel_common.params import NAMESPACE
+from chisel_common.node_params import StartupError
+from chisel_common.params import NAMESPACE, ParameterError, ParamSpec
 from chisel_common.qos import GUARD_QOS
 
-__all__ = ['ProcessContext', 'GraphNode']
+__all__ = ['ProcessContext', 'GraphNode', 'ManagedGraphNode', 'AUTOSTART']
+
+#: The managed nodes' read-only ``autostart`` parameter (docs/graph.md, "Managed nodes").
+AUTOSTART = ParamSpec(
+    'autostart', True,
+    'Managed node: the process that runs it (its executable, the container, chisel graph)'
+    ' configures and activates it at start, and deactivates and shuts it down at the end;'
+    ' false: it starts unconfigured and waits for lifecycle transitions'
+    ' (ros2 lifecycle set).', read_only=True)
 
 
 class ProcessContext:
@@ -43,6 +55,9 @@ class ProcessContext:
             raise ValueError('intra_process: needs a loop to deliver its messages')
         self.loop = loop
         self.intra_process = intra_process
+        # What each node made here that rclpy does not own: loop timers and
+        # intra-process subscribers, released by release(node).
+        self._owned = collections.defaultdict(list)
 
     def hidden_subscribers(self, topic):
         """Return how many subscribers of ``topic`` here have no DDS reader (the barrier's)."""
@@ -80,6 +95,8 @@ class ProcessContext:
         intra = self.intra_process
         if raw and intra is not None and intra.serves(node, topic):
             intra.add_subscriber(topic, counted, hidden=not guarded)
+            self._owned[node].append(
+                lambda: intra.remove_subscriber(topic, counted, hidden=not guarded))
             if not guarded:
                 return ServedSubscription(topic)
             return node.create_subscription(msg_type, topic, lambda data: None, GUARD_QOS,
@@ -94,8 +111,19 @@ class ProcessContext:
         same wake-up, in ``order``.
         """
         if self.loop is not None:
-            return self.loop.create_timer(period_s, callback, order)
+            timer = self.loop.create_timer(period_s, callback, order)
+            self._owned[node].append(timer.cancel)
+            return timer
         return _RclTimer(node, period_s, callback)
+
+    def release(self, node):
+        """Cancel the loop timers and remove the intra-process subscribers ``node`` made here.
+
+        What rclpy owns (publishers, subscriptions, rcl timers) the node
+        destroys itself (:class:`ManagedGraphNode`).
+        """
+        for undo in self._owned.pop(node, ()):
+            undo()
 
 
 class _RclTimer:
@@ -149,3 +177,173 @@ class GraphNode(Node):
         self.process_context = (process_context if process_context is not None
                                 else ProcessContext())
         self.log = NodeLog(self.get_logger())
+
+
+class ManagedGraphNode(GraphNode, LifecycleNode):
+    """A :class:`GraphNode` that is a ROS 2 managed (lifecycle) node.
+
+    Parameters are declared and validated at construction, as for every
+    node of the graph; :meth:`configure_graph` (the subclass's) creates the
+    publishers, subscriptions, timers and the timing mode's driver, and every
+    one of them is released at cleanup, at shutdown and after an error
+    (what rclpy owns is destroyed, the process context's loop timers and
+    intra-process subscribers are released). :attr:`active` is what the node
+    checks before it acts on its inputs; :meth:`activate_graph` and
+    :meth:`deactivate_graph` (the subclass's) start and stop it. The
+    publishers are plain ones (rclpy's ``create_publisher`` of a
+    ``LifecycleNode``, not ``create_lifecycle_publisher``): the node decides
+    what it publishes while inactive. A transition that fails for a bad value
+    (:class:`~chisel_common.node_params.StartupError`, ``ParameterError``,
+    ``ValueError``) logs one line and fails (the state stays); any other
+    exception logs one line and goes through ``on_error`` back to
+    unconfigured, everything released.
+
+    Parameters
+    ----------
+    name : str
+    process_context : ProcessContext, optional
+    **kwargs
+        As for :class:`GraphNode`.
+
+    Attributes
+    ----------
+    active : bool
+        The node is in the ``active`` state.
+    transition_error : str or None
+        The one-line reason of the last failed transition.
+    """
+
+    def __init__(self, name, process_context=None, **kwargs):
+        super().__init__(name, process_context, **kwargs)
+        self.active = False
+        self.transition_error = None
+        self._made = None
+        self._log_failures = True
+
+    @property
+    def autostart(self):
+        """bool: The ``autostart`` parameter (:data:`AUTOSTART`; true if not declared)."""
+        if not self.has_parameter(AUTOSTART.name):
+            return True
+        return self.get_parameter(AUTOSTART.name).value
+
+    # ------------------------------------------------------------ subclass hooks
+    def configure_graph(self):
+        """Create what the node needs to run (publishers, subscriptions, driver)."""
+
+    def activate_graph(self):
+        """Start acting on the inputs (:attr:`active` is already true)."""
+
+    def deactivate_graph(self):
+        """Stop acting on the inputs (:attr:`active` is already false)."""
+
+    def release_graph(self):
+        """Drop what :meth:`configure_graph` made (destroyed by then): the driver."""
+
+    # ------------------------------------------------------------ driven by the process
+    def start_managed(self):
+        """Configure and activate (autostart, before the executor spins).
+
+        Raises
+        ------
+        StartupError
+            With the failed transition's one-line reason.
+        """
+        self._log_failures = False  # the caller prints the reason, once
+        try:
+            for trigger in (self.trigger_configure, self.trigger_activate):
+                if trigger() != TransitionCallbackReturn.SUCCESS:
+                    raise StartupError(self.transition_error
+                                       or f'{self.get_name()}: {trigger.__name__} failed')
+        finally:
+            self._log_failures = True
+
+    def stop_managed(self):
+        """Deactivate if active, then shut down (at the end of the process)."""
+        if self.active:
+            self.trigger_deactivate()
+        try:
+            self.trigger_shutdown()
+        except Exception:  # noqa: BLE001 - already finalized (RCLError)
+            pass
+
+    # ------------------------------------------------------------ lifecycle callbacks
+    def on_configure(self, state):
+        """Create what the node needs (:meth:`configure_graph`); FAILURE releases it."""
+        before = self._entities()
+        result = self._transition('configure', self.configure_graph)
+        after = self._entities()
+        self._made = {kind: after[kind] - before[kind] for kind in after}
+        if result != TransitionCallbackReturn.SUCCESS:
+            self._release()
+        return result
+
+    def on_activate(self, state):
+        """Start acting on the inputs (:meth:`activate_graph`)."""
+        self.active = True
+        result = self._transition('activate', self.activate_graph)
+        if result != TransitionCallbackReturn.SUCCESS:
+            self.active = False
+        return result
+
+    def on_deactivate(self, state):
+        """Stop acting on the inputs (:meth:`deactivate_graph`)."""
+        self.active = False
+        return self._transition('deactivate', self.deactivate_graph)
+
+    def on_cleanup(self, state):
+        """Release what :meth:`configure_graph` created."""
+        return self._transition('cleanup', self._release)
+
+    def on_shutdown(self, state):
+        """Stop (from active) and release everything."""
+        def shut_down():
+            if self.active:
+                self.active = False
+                self.deactivate_graph()
+            self._release()
+        return self._transition('shutdown', shut_down)
+
+    def on_error(self, state):
+        """Release everything: the node goes back to unconfigured."""
+        self.active = False
+        try:
+            self._release()
+        except Exception as exc:  # noqa: BLE001 - one line, then finalized
+            self.get_logger().error(f'error processing: {exc!r}')
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    # ------------------------------------------------------------ helpers
+    def _transition(self, name, work):
+        try:
+            work()
+        except (StartupError, ParameterError, ValueError) as exc:
+            self.transition_error = str(exc)
+            result = TransitionCallbackReturn.FAILURE
+        except Exception as exc:  # noqa: BLE001 - rclpy would swallow it silently
+            self.transition_error = f'{self.get_name()}: {name}: {exc!r}'
+            result = TransitionCallbackReturn.ERROR
+        else:
+            self.transition_error = None
+            return TransitionCallbackReturn.SUCCESS
+        if self._log_failures:
+            self.get_logger().error(f'{name} failed: {self.transition_error}')
+        return result
+
+    def _entities(self):
+        return {'publisher': set(self.publishers), 'subscription': set(self.subscriptions),
+                'timer': set(self.timers), 'client': set(self.clients),
+                'service': set(self.services)}
+
+    def _release(self):
+        """Destroy what configure made and release it from the process context."""
+        self.process_context.release(self)
+        made, self._made = self._made, None
+        if not made:
+            return
+        for kind, entities in made.items():
+            destroy = getattr(self, f'destroy_{kind}')
+            for entity in entities:
+                destroy(entity)
+        self.release_graph()

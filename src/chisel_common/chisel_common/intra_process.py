@@ -60,6 +60,15 @@ class IntraProcess:
         if hidden:
             self._hidden[topic] += 1
 
+    def remove_subscriber(self, topic, callback, hidden=True):
+        """Stop delivering ``topic`` to ``callback`` (its node is cleaned up); drop its queue."""
+        self._subscribers[topic].remove(callback)
+        if hidden:
+            self._hidden[topic] -= 1
+        kept = [item for item in self._queue if item[0] is not callback]
+        self._queue.clear()
+        self._queue.extend(kept)
+
     def hidden_subscribers(self, topic):
         """Return how many served subscribers of ``topic`` DDS does not see."""
         return self._hidden[topic]

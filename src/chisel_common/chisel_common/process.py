@@ -29,7 +29,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from chisel_common.context import ProcessContext
+from chisel_common.context import ManagedGraphNode, ProcessContext
 from chisel_common.intra_process import IntraProcess
 from chisel_common.loop import ControlLoop
 from chisel_common.node_params import StartupError
@@ -217,6 +217,9 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     try:
         for factory in node_factories:
             nodes.append(factory(process_context=context))
+        for node in nodes:
+            if isinstance(node, ManagedGraphNode) and node.autostart:
+                node.start_managed()
         if realtime and any(getattr(n, 'mode', None) == 'realtime' for n in nodes):
             nodes[0].get_logger().info(realtime_scheduling())
             # Another Python thread (the recorder's sync thread) holding the
@@ -250,6 +253,9 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         if nodes:
             nodes[0].get_logger().info(f'cpu time {time.process_time():.3f} s')
         try:
+            for node in nodes:
+                if isinstance(node, ManagedGraphNode):
+                    node.stop_managed()
             for node in nodes:
                 close = getattr(node, 'close', None)
                 if close is not None:

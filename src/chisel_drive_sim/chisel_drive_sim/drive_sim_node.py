@@ -26,6 +26,13 @@ lockstep
     stays idle (still answering parameter and diagnostics requests) until it is
     stopped: exiting would destroy its writers while the recorder may still be
     reading their last samples.
+
+A managed (lifecycle) node (docs/graph.md, "Managed nodes"): configuring
+creates its publishers, subscriptions and driver; it follows commands only
+while active. Deactivating halts it as its watchdog does (zero input, the
+carriage decelerates by Eq 8 and its state keeps being published, realtime)
+or pauses the ring (lock-step: sim time stands still, the step resumes on
+activation).
 """
 
 import math
@@ -39,7 +46,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from chisel_common import process, topics
-from chisel_common.context import GraphNode
+from chisel_common.context import AUTOSTART, ManagedGraphNode
 from chisel_common.diagnostics import Diagnostics, LatencyStats
 from chisel_common.graph_endpoints import GraphBarrier, parse_endpoints
 from chisel_common.guards import PublisherGuard
@@ -70,20 +77,24 @@ NODE_PARAMETERS = DRIVE_PARAMETERS + (
               ' every sim-time node; n > 1 trades sim-clock resolution for speed. The'
               " sensor's lookahead_samples must be >= n - 1.", min=1, max=1000,
               read_only=True),
+    AUTOSTART,
 )
 
 
-class DriveSimNode(GraphNode):
+class DriveSimNode(ManagedGraphNode):
     """Servo drives per axis, stepping on a timer (realtime) or on commands (lockstep).
 
     Built as ``DriveSimNode(process_context=None, **kwargs)``
-    (:class:`~chisel_common.context.GraphNode`).
+    (:class:`~chisel_common.context.ManagedGraphNode`), unconfigured: its
+    process configures and activates it (``autostart``), or a lifecycle
+    client does.
     """
 
     def __init__(self, process_context=None, **kwargs):
         super().__init__('drive_sim', process_context, **kwargs)
-        context = self.process_context
         self.drive = None
+        self.driver = None
+        self.pub_state = self.sub_cmd = None
         self.params = ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         p = self.params.values
         self.mode = p['timing_mode']
@@ -91,11 +102,6 @@ class DriveSimNode(GraphNode):
         self.dt_ns = int(round(p['control_period_s'] * 1e9))
         self.max_steps = p['max_steps']
         self._wire = graph_layouts(p['axes'])
-        qos = qos_profile(self.mode)
-        sub_qos = qos_profile(self.mode, subscription=True)
-        self.pub_state = context.publisher(self, JointState, topics.JOINT_STATES, qos)
-        self.sub_cmd = context.subscribe(self, JointState, topics.COMMAND, self._on_command,
-                                         sub_qos, raw=True, guarded=True)
         # A compliant servo yields to the operator's force (d = c F, docs/design.md,
         # "The device model"): the drive then reads the wrench, as the simulator
         # hands it the sample of each cycle.
@@ -106,8 +112,6 @@ class DriveSimNode(GraphNode):
             self._wrench = WrenchLayout('')
             self._force_columns = [topics.WRENCH_COLUMNS[a]
                                    for a in topics.joint_names(p['axes'])]
-            context.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench, sub_qos,
-                              raw=True)
         self.k = 0
         self.steps = 0
         self.rejected_commands = 0
@@ -119,16 +123,42 @@ class DriveSimNode(GraphNode):
         #: source (the refused ones too).
         self.command_age = LatencyStats()
         self._zero = [0.0] * self.drive.num_axes
-        #: The timing mode's driver: it decides when the plant steps and the
-        #: state is published (realtime: on the loop's deadlines; lock-step: on
-        #: the command of each step).
-        self.driver = DRIVERS[self.mode](self, qos)
-        Diagnostics(self, self._health, context=context)
+        Diagnostics(self, self._health, context=self.process_context)
 
     @property
     def missed_ticks(self):
         """Realtime: ticks the timer woke a period or more too late for (caught up)."""
-        return self.driver.missed_ticks
+        return self.driver.missed_ticks if self.driver is not None else 0
+
+    # ---------------------------------------------------------------- lifecycle
+    def configure_graph(self):
+        """Create the state publisher, the command (and wrench) subscription, the driver."""
+        context = self.process_context
+        qos = qos_profile(self.mode)
+        sub_qos = qos_profile(self.mode, subscription=True)
+        self.pub_state = context.publisher(self, JointState, topics.JOINT_STATES, qos)
+        self.sub_cmd = context.subscribe(self, JointState, topics.COMMAND, self._on_command,
+                                         sub_qos, raw=True, guarded=True)
+        if self.reads_force:
+            context.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench, sub_qos,
+                              raw=True)
+        #: The timing mode's driver: it decides when the plant steps and the
+        #: state is published (realtime: on the loop's deadlines; lock-step: on
+        #: the command of each step).
+        self.driver = DRIVERS[self.mode](self, qos)
+
+    def activate_graph(self):
+        """Follow commands again (realtime), resume or start the ring (lock-step)."""
+        self.driver.activate()
+
+    def deactivate_graph(self):
+        """Halt (realtime: zero input, the watchdog's halt), pause the ring (lock-step)."""
+        self.driver.deactivate()
+
+    def release_graph(self):
+        """Drop the driver and the publisher (destroyed); the carriage stays where it is."""
+        self.driver = None
+        self.pub_state = self.sub_cmd = None
 
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
@@ -191,7 +221,11 @@ class DriveSimNode(GraphNode):
         values['applied_latency_count'] = self.applied.count
         for key, value in self.command_age.summary().items():
             values[f'command_age_{key}_s'] = value
+        if self.driver is None:
+            return DiagnosticStatus.WARN, 'unconfigured', values
         level, message = self.driver.health(values)
+        if not self.active:
+            level, message = DiagnosticStatus.WARN, 'inactive'
         return level, message, values
 
 
@@ -218,8 +252,9 @@ class RealtimeDrive:
         self.pub_status = node.create_publisher(DiagnosticStatus, topics.DRIVE_STATUS,
                                                 status_qos())
         self.halts = 0
-        self._status = None
-        self._set_status(False, 'waiting for the first command')
+        # Not published before activation: an autostarted drive says
+        # 'waiting for the first command' first, as it always did.
+        self._status = (False, 'inactive')
         # Order 0: the plant is measured before the sensor samples (docs/design.md).
         self._timer = node.process_context.create_timer(node, p['control_period_s'],
                                                         self._tick, order=0)
@@ -229,10 +264,32 @@ class RealtimeDrive:
         """Ticks the timer woke a period or more too late for (caught up)."""
         return self.schedule.late_ticks
 
+    def activate(self):
+        """Follow the next command of the source."""
+        self._set_status(False, 'waiting for the first command')
+
+    def deactivate(self):
+        """Halt now: zero input, the carriage decelerates on its own (Eq 8)."""
+        if self._plant_ns is not None:
+            now = self._node._now_ns()
+            self._run_due(now)
+            self._advance_to(now)
+        self.halt('inactive')
+
+    def halt(self, reason=None):
+        """Apply zero from now on; the drive decelerates on its own (Eq 8 with ``u = 0``).
+
+        The drive's one halt: command timeout, stale command, intruder,
+        deactivation. ``reason``: the status to publish (None: keep it).
+        """
+        self._command = self._node._zero
+        if reason is not None:
+            self._set_status(False, reason)
+
     def command_arrived(self, t_ns, u):
         """Run the plant to now on the old command, then apply ``u`` (if it may)."""
-        if self._plant_ns is None or t_ns < self._command_stamp:
-            return  # not started, or older than the command in force
+        if not self._node.active or self._plant_ns is None or t_ns < self._command_stamp:
+            return  # inactive, not started, or older than the command in force
         node = self._node
         now = node._now_ns()
         # States due before now are published first (the timer may be late),
@@ -241,19 +298,16 @@ class RealtimeDrive:
         self._advance_to(now)
         if not self.guard.check(now):
             # Commands of the expected node cannot be told from the intruder's.
-            self._command = node._zero
-            self._set_status(False, f"{', '.join(self.guard.foreign)} publishes on"
-                                    f' {topics.COMMAND}')
+            self.halt(f"{', '.join(self.guard.foreign)} publishes on {topics.COMMAND}")
             return
         age_ns = now - t_ns
         node.command_age.add(age_ns * 1e-9)
         if age_ns > node.params.values['command_timeout_s'] * 1e9:
             # The watchdog's bound on the age too: a command this old answers a
             # sample the loop has moved past (its sender may be dead by now).
-            self._command = node._zero
             node.stale_commands += 1
-            if self._status[0] or not self._status[1].endswith(' ms old'):
-                self._set_status(False, f'command {age_ns * 1e-6:.1f} ms old')
+            self.halt(f'command {age_ns * 1e-6:.1f} ms old'
+                      if self._status[0] or not self._status[1].endswith(' ms old') else None)
             return
         self._command, self._command_stamp, self._command_rx_ns = u, t_ns, now
         node.applied.add(age_ns * 1e-9)
@@ -301,10 +355,9 @@ class RealtimeDrive:
             node.steps += 1
             if self._command_rx_ns is not None and self._command is not node._zero \
                     and t_k - self._command_rx_ns > timeout_ns:
-                self._command = node._zero
                 node.timeouts += 1
-                self._set_status(False, f'no command from {self.guard.expected} for'
-                                        f' {(t_k - self._command_rx_ns) * 1e-6:.1f} ms')
+                self.halt(f'no command from {self.guard.expected} for'
+                          f' {(t_k - self._command_rx_ns) * 1e-6:.1f} ms')
 
     def _advance_to(self, t_ns):
         if t_ns > self._plant_ns:
@@ -353,6 +406,13 @@ class LockstepDrive:
         self._wait_timer = node.create_timer(0.02, self._try_start,
                                              clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
+    def activate(self):
+        """Start the clock (after the start barrier), or resume the ring where it stopped."""
+        self._advance()
+
+    def deactivate(self):
+        """Pause: commands are kept, sim time stands still until activation."""
+
     def command_arrived(self, t_ns, u):
         """Keep command ``t_ns``; step while the command of the current step is in."""
         self._pending[t_ns] = u
@@ -364,7 +424,7 @@ class LockstepDrive:
         self._advance()
 
     def _try_start(self):
-        if self.started:
+        if self.started or not self._node.active:
             return
         if not self.barrier.ready():
             return
@@ -425,7 +485,7 @@ class LockstepDrive:
 
     def _advance(self):
         node = self._node
-        while not self.finished and self.started:
+        while not self.finished and self.started and node.active:
             t_ns = node.k * node.dt_ns
             if t_ns not in self._pending:
                 return
