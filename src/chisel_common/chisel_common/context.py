@@ -267,6 +267,17 @@ class ManagedGraphNode(GraphNode, LifecycleNode):
         except Exception:  # noqa: BLE001 - already finalized (RCLError)
             pass
 
+    def destroy_node(self):
+        """Destroy the node and its lifecycle state machine.
+
+        rclpy's ``LifecycleNode`` leaves its state machine alive, and with it
+        the rcl node and the process's rmw context until interpreter exit,
+        where Fast DDS is torn down under the context's graph listener thread
+        (now and then a segfault at the end of the process).
+        """
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
+
     # ------------------------------------------------------------ lifecycle callbacks
     def on_configure(self, state):
         """Create what the node needs (:meth:`configure_graph`); FAILURE releases it."""

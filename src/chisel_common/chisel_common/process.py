@@ -56,6 +56,12 @@ DEFAULT_RT_PRIORITY = 40
 #: CPython's GIL switch interval in a realtime process [s] (run_nodes).
 REALTIME_SWITCH_INTERVAL_S = 1e-4
 
+#: After the managed nodes' last transitions at the end of a process: time for
+#: their transition events (``~/transition_event``, reliable) and last status
+#: to reach the subscribers before the writers are destroyed, which drops
+#: unacknowledged samples (docs/design.md, "Managed nodes").
+MANAGED_LINGER_S = 0.1
+
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 
 
@@ -253,9 +259,11 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         if nodes:
             nodes[0].get_logger().info(f'cpu time {time.process_time():.3f} s')
         try:
-            for node in nodes:
-                if isinstance(node, ManagedGraphNode):
-                    node.stop_managed()
+            managed = [n for n in nodes if isinstance(n, ManagedGraphNode)]
+            for node in managed:
+                node.stop_managed()
+            if managed:
+                time.sleep(MANAGED_LINGER_S)
             for node in nodes:
                 close = getattr(node, 'close', None)
                 if close is not None:
