@@ -18,7 +18,7 @@ lockstep
     Computes step ``k`` once reference ``k``, feed-forward ``k`` and joint
     state ``k`` are all in.
 
-A managed (lifecycle) node (docs/graph.md, "Managed nodes"): configuring
+A managed (lifecycle) node (docs/design.md, "Managed nodes"): configuring
 creates its publisher, subscriptions and driver; it commands only while
 active. Deactivating publishes one zero command (realtime; the drive then
 decelerates as after a halt) and the command fades in again after

@@ -267,7 +267,7 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
                                 if force_bag is not None else {})),
         'virtual_model': dict(common),
         # The managed nodes: their processes configure and activate them
-        # (docs/graph.md, "Managed nodes"), whatever the config file says.
+        # (docs/design.md, "Managed nodes"), whatever the config file says.
         'admittance': dict(common, controller=controller, autostart=True),
         'drive_sim': dict(common, autostart=True),
         'recorder': dict(common, output_dir=str(bag_dir), stop_after_cycles=n,

@@ -22,7 +22,7 @@ from chisel_common.qos import GUARD_QOS
 
 __all__ = ['ProcessContext', 'GraphNode', 'ManagedGraphNode', 'AUTOSTART']
 
-#: The managed nodes' read-only ``autostart`` parameter (docs/graph.md, "Managed nodes").
+#: The managed nodes' read-only ``autostart`` parameter (docs/design.md, "Managed nodes").
 AUTOSTART = ParamSpec(
     'autostart', True,
     'Managed node: the process that runs it (its executable, the container, chisel graph)'

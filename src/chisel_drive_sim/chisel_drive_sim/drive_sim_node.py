@@ -27,7 +27,7 @@ lockstep
     stopped: exiting would destroy its writers while the recorder may still be
     reading their last samples.
 
-A managed (lifecycle) node (docs/graph.md, "Managed nodes"): configuring
+A managed (lifecycle) node (docs/design.md, "Managed nodes"): configuring
 creates its publishers, subscriptions and driver; it follows commands only
 while active. Deactivating halts it as its watchdog does (zero input, the
 carriage decelerates by Eq 8 and its state keeps being published, realtime)
