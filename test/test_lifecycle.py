@@ -9,8 +9,11 @@ when active, and, deactivated in motion, must come to rest as after a halt:
 Eq 8 with zero input, ``v_b = v_a exp(-(t_b - t_a) / T_m)`` and
 ``x_b = x_a + T_m (v_a - v_b)`` between consecutive joint states, ``T_m`` from
 config/chisel.yaml. The controller's publisher exists only while configured
-and a deactivation commands zero once. ``chisel graph`` (which drives the
-transitions) still equals the simulator in lock-step.
+and a deactivation commands zero once. The container configures and activates
+both before it serves anything and deactivates and shuts them down at SIGINT
+(their transition events); with the drive's ``autostart: false`` the drive is
+driven by hand inside it. ``chisel graph`` (which drives the transitions) still
+equals the simulator in lock-step (docs/design.md, "Managed nodes").
 """
 
 import threading
