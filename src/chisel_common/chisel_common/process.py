@@ -29,7 +29,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from chisel_common.context import ProcessContext
+from chisel_common.context import ManagedGraphNode, ProcessContext
 from chisel_common.intra_process import IntraProcess
 from chisel_common.loop import ControlLoop
 from chisel_common.node_params import StartupError
@@ -64,6 +64,12 @@ OFF_PATH_PRIORITY_BELOW = 10
 
 #: CPython's GIL switch interval in a realtime process [s] (run_nodes).
 REALTIME_SWITCH_INTERVAL_S = 1e-4
+
+#: After the managed nodes' last transitions at the end of a process: time for
+#: their transition events (``~/transition_event``, reliable) and last status
+#: to reach the subscribers before the writers are destroyed, which drops
+#: unacknowledged samples (docs/design.md, "Managed nodes").
+MANAGED_LINGER_S = 0.1
 
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 
@@ -282,6 +288,9 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     try:
         for factory in node_factories:
             nodes.append(factory(process_context=context))
+        for node in nodes:
+            if isinstance(node, ManagedGraphNode) and node.autostart:
+                node.start_managed()
         if realtime and any(getattr(n, 'mode', None) == 'realtime' for n in nodes):
             nodes[0].get_logger().info(realtime_scheduling(below=priority_below))
             # Another Python thread (the recorder's sync thread) holding the
@@ -317,6 +326,11 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
             if loop.cpu_account is not None:
                 nodes[0].get_logger().info(loop.cpu_account.log_line())
         try:
+            managed = [n for n in nodes if isinstance(n, ManagedGraphNode)]
+            for node in managed:
+                node.stop_managed()
+            if managed:
+                time.sleep(MANAGED_LINGER_S)
             for node in nodes:
                 close = getattr(node, 'close', None)
                 if close is not None:
