@@ -98,30 +98,36 @@ class Client:
         self.node.destroy_node()
 
     # ------------------------------------------------------------ lifecycle services
-    def _call(self, node, srv_type, service, request, timeout_s=10.0):
+    def _call(self, node, srv_type, service, request, timeout_s=10.0, attempts=1):
         key = (node, service)
         if key not in self._clients:
             self._clients[key] = self.node.create_client(srv_type,
                                                          f'{NAMESPACE}/{node}/{service}')
         client = self._clients[key]
         assert client.wait_for_service(timeout_sec=30.0), f'no {node}/{service}'
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout_s
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.002)
-        assert future.done(), f'{node}/{service}: no answer'
-        return future.result()
+        # wait_for_service sees the server's request reader; the client's own
+        # response reader may not be matched yet, and DDS then drops the first
+        # answer. A query (get_state, get_available_transitions) is asked again.
+        for _ in range(attempts):
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout_s / attempts
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.002)
+            if future.done():
+                return future.result()
+        raise AssertionError(f'{node}/{service}: no answer')
 
     def state(self, node):
         """The node's current state label (``ros2 lifecycle get``), checked against its id."""
-        state = self._call(node, GetState, 'get_state', GetState.Request()).current_state
+        state = self._call(node, GetState, 'get_state', GetState.Request(),
+                           attempts=4).current_state
         assert STATE_IDS[state.label] == state.id, state
         return state.label
 
     def transitions(self, node):
         """``{label: Transition}`` available now (``ros2 lifecycle list``)."""
         result = self._call(node, GetAvailableTransitions, 'get_available_transitions',
-                            GetAvailableTransitions.Request())
+                            GetAvailableTransitions.Request(), attempts=4)
         return {t.transition.label: t.transition for t in result.available_transitions}
 
     def set(self, node, label):
