@@ -7,13 +7,21 @@ the ratio printed in the cell; one panel for position, one for velocity, one row
 of panels per controller compared. With one controller the cells are
 the RMS errors themselves (mm, mm/s). A ``*`` marks a phase shorter than
 :data:`~chisel_analysis.evaluate.MIN_PHASE_S` (left out of the summary).
+
+A family of more than :data:`LABELLED_MEMBERS` members (``hand_random_1000``)
+is drawn at the height of that many: its cells carry no numbers and only every
+k-th member is named (the numbers are in ``scorecard.csv``) — one text per cell
+of a thousand rows cost over a minute and a PNG 70 000 pixels high.
 """
 
 import numpy as np
 
 from .evaluate import MIN_PHASE_S, SCORE_PHASES
 
-__all__ = ['plot_scorecard']
+__all__ = ['plot_scorecard', 'LABELLED_MEMBERS']
+
+#: Up to this many members every cell is labelled and every member named.
+LABELLED_MEMBERS = 60
 
 
 def plot_scorecard(doc, path):
@@ -30,8 +38,8 @@ def plot_scorecard(doc, path):
     phases = list(SCORE_PHASES)
     kinds = (('position', 'position_rms_m', 1e3, 'mm'),
              ('velocity', 'velocity_rms_m_s', 1e3, 'mm/s'))
-    fig, axes = plt.subplots(len(rows), 2, figsize=(12, (1.2 + 0.32 * len(names)) * len(rows)),
-                             squeeze=False)
+    height = 1.2 + 0.32 * min(len(names), LABELLED_MEMBERS)
+    fig, axes = plt.subplots(len(rows), 2, figsize=(12, height * len(rows)), squeeze=False)
     for row, shown in zip(axes, rows):
         for ax, kind in zip(row, kinds):
             _panel(ax, fig, doc, shown, kind, compare, names, phases)
@@ -69,7 +77,8 @@ def _panel(ax, fig, doc, shown, kind, compare, names, phases):
         image = ax.imshow(grid, cmap='viridis', aspect='auto')
         title = f'{kind} RMS error [{unit}], {shown}'
         label = unit
-    for i in range(len(names)):
+    labelled = len(names) <= LABELLED_MEMBERS
+    for i in range(len(names) if labelled else 0):
         for j in range(len(phases)):
             if np.isfinite(grid[i, j]):
                 mark = '*' if short[i, j] else ''
@@ -77,6 +86,7 @@ def _panel(ax, fig, doc, shown, kind, compare, names, phases):
                 ax.text(j, i, f'{v:.2f}{mark}' if v >= 0.1 else f'{v:.1g}{mark}',
                         ha='center', va='center', fontsize=7)
     ax.set_xticks(range(len(phases)), phases, rotation=30, ha='right', fontsize=8)
-    ax.set_yticks(range(len(names)), names, fontsize=7)
+    every = 1 if labelled else -(-len(names) // LABELLED_MEMBERS)
+    ax.set_yticks(range(0, len(names), every), names[::every], fontsize=7)
     ax.set_title(title, fontsize=9)
     fig.colorbar(image, ax=ax, label=label, shrink=0.8)
