@@ -94,7 +94,7 @@ def test_a_failing_member_is_reported_not_lost(family, in_process, client):
     for doc in (evaluate_family(config, members, CONTROLLERS, client=client),
                 evaluate_family(config, members, CONTROLLERS, jobs=1)):
         assert [(f['member'], f['controller']) for f in doc['failed']] == [
-            ('tiny_001', 'conventional'), ('tiny_001', 'two_dof')]
+            ('tiny_001', 'conventional'), ('tiny_001', 'two_dof')], doc['failed']
         assert all('mass_kg' in f['error'] and '\n' not in f['error'] for f in doc['failed'])
         assert [m['name'] for m in doc['members']] == ['tiny_000', 'tiny_002']
         assert doc['members'] == [in_process['members'][0], in_process['members'][2]]
