@@ -166,6 +166,12 @@ def _number(text):
         return 0.0
 
 
+def _udp_receive_buffer_errors():
+    """The kernel's count of UDP datagrams dropped for a full socket buffer (/proc/net/snmp)."""
+    rows = [line.split() for line in open('/proc/net/snmp') if line.startswith('Udp:')]
+    return int(rows[1][rows[0].index('RcvbufErrors')])
+
+
 def _as_list(data):
     from geometry_msgs.msg import WrenchStamped
     from rclpy.serialization import deserialize_message
@@ -175,6 +181,7 @@ def _as_list(data):
 
 def test_the_sensor_publishes_the_records_and_a_tare_biases_them(tmp_path, observer):
     wrench = [1.234567, -0.5, 12.0, 0.25, -0.031, 0.0005]
+    overflowed_before = _udp_receive_buffer_errors()
     sim = NetFT(tmp_path, '--wrench', *map(str, wrench), '--drop', '0.02', '--reorder', '0.02')
     graph = Graph(tmp_path, sim.port)
     try:
@@ -200,13 +207,26 @@ def test_the_sensor_publishes_the_records_and_a_tare_biases_them(tmp_path, obser
         tally = SIM_TALLY.search(sim.log.read_text())
         assert tally, sim.log.read_text()
         sent, last, dropped, late = map(int, tally.groups())
-        assert observer.spin(10.0, lambda: int(observer.sensor().get('records', 0)) == sent), \
+        # Every datagram sent arrives on loopback unless the kernel dropped it for
+        # a full receive buffer (a loaded machine's stall): those it counts, and
+        # the node then counts them lost like the simulator's own drops.
+        assert observer.spin(10.0, lambda: int(observer.sensor().get('records', 0)) == sent
+                             or sent - int(observer.sensor().get('records', 0))
+                             <= _udp_receive_buffer_errors() - overflowed_before), \
             (observer.sensor(), tally.group(0))
-        print(f'netft-sim: {tally.group(0)}; node: {observer.sensor()}')
-        assert int(observer.sensor()['lost']) == last - sent
-        assert int(observer.sensor()['reordered']) == late
+        time.sleep(0.2)   # the diagnostics of the last drain
+        records = int(observer.sensor()['records'])
+        overflowed = sent - records
+        print(f'netft-sim: {tally.group(0)}; node: {observer.sensor()};'
+              f' dropped by the kernel: {overflowed}')
+        assert 0 <= overflowed <= _udp_receive_buffer_errors() - overflowed_before
+        assert int(observer.sensor()['lost']) == last - records
         assert int(observer.sensor()['duplicates']) == 0
         assert dropped >= last - sent > 0 and late > 0
+        if overflowed == 0:
+            assert int(observer.sensor()['reordered']) == late
+        else:
+            assert int(observer.sensor()['reordered']) <= late
     finally:
         graph.stop()
         stop_process(sim.proc)
