@@ -210,8 +210,10 @@ def _run_dask(client, config, tasks, progress_one, run):
     workers = max(1, len(client.scheduler_info(n_workers=-1)['workers']))
     size = batch_size(len(tasks), workers)
     batches = [tasks[i:i + size] for i in range(0, len(tasks), size)]
-    shipped = client.scatter(config, broadcast=True)
-    futures = {client.submit(run_batch, shipped, batch, run, retries=RETRIES,
+    # The config goes with each task (tens of kB, a hundred tasks for a thousand
+    # members): Client.scatter(..., broadcast=True) hung the client on a reused
+    # local cluster (test_evaluate_dask, a fresh clone's run and one here).
+    futures = {client.submit(run_batch, config, batch, run, retries=RETRIES,
                              pure=False): batch for batch in batches}
     for future in as_completed(futures):
         try:
