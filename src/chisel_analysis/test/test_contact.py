@@ -32,7 +32,8 @@ def wrench():
     return Scenario.from_yaml(SCENARIO).samples(DT)
 
 
-def _run(wrench, controller, *, axes=3, delay=(0, 0), lookahead_s=None, until_s=None):
+def _run(wrench, controller, *, axes=3, delay=(0, 0), lookahead_s=None, model_contact=None,
+         until_s=None):
     """Simulate; return the analysed run and the drive's own positions [m].
 
     ``delay`` is ``(measurement, command)`` in periods.
@@ -43,6 +44,8 @@ def _run(wrench, controller, *, axes=3, delay=(0, 0), lookahead_s=None, until_s=
     if lookahead_s is not None:   # the printed Eq 14 (0) or another lookahead, Eq 14 alone
         overrides['virtual_model'] = {'situation.exit_lookahead_s': lookahead_s,
                                       'situation.model_contact': False}
+    if model_contact is not None:
+        overrides.setdefault('virtual_model', {})['situation.model_contact'] = model_contact
     sim = Simulation(load_config(CONFIG, overrides, axes=axes))
     positions = [sim.drive.true_position.copy()]   # at t_0, then after each step
     samples = wrench if until_s is None else wrench[:int(round(until_s / DT))]
@@ -100,18 +103,9 @@ def test_the_tissue_still_splits_with_loop_delay(wrench, controller):
 def test_the_reference_own_contact_brings_the_3ms_hold_below_5um(wrench):
     # With Eq 14 on the drive alone the reference switches on with its spring
     # compressed; the 3 ms hold then moves 5.6 um (docs/results.md).
-    delay = (2, 1)
-
     def hold(model_contact):
-        overrides = {'admittance': {'controller': 'two_dof'},
-                     'virtual_model': {'situation.model_contact': model_contact},
-                     'drive_sim': {'delay.measurement_s': delay[0] * DT,
-                                   'delay.command_s': delay[1] * DT}}
-        sim = Simulation(load_config(CONFIG, overrides))
-        positions = [sim.drive.true_position.copy()]
-        run = sim.run(wrench[:int(round(HOLD[1] / DT))], on_cycle=lambda t_ns, m:
-                      positions.append(sim.drive.true_position.copy()))
-        return _hold_peak_to_peak_m(run, np.array(positions[:-1]))
+        return _hold_peak_to_peak_m(*_run(wrench, 'two_dof', delay=(2, 1),
+                                          model_contact=model_contact, until_s=HOLD[1]))
 
     assert hold(True) < 5e-6 < hold(False)
 
