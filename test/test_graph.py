@@ -169,6 +169,10 @@ def _get(node, name):
     return _call(node, client, GetParameters.Request(names=[name[1]])).values[0]
 
 
+#: The bound on the controller watchdog's zero after the sensor is killed
+#: (measured 4 ms quiet, 20 and 36 ms loaded; see the test).
+WATCHDOG_BOUND_S = 0.1
+
 # A steady operator for the five-process test: a slow 0.3 N sway in air
 # (mean zero, so the chisel stays near its start), sensor noise on. The
 # controller switches are judged on the command's steps, and a mallet blow of
@@ -285,7 +289,13 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     res = _set(test_node, ('admittance', 'controller'), 'pid')
     assert not res.successful and 'model_following' in res.reason, res.reason
 
-    # Kill the sensor: the command reaches zero within 20 ms of the last sample.
+    # Kill the sensor: the controller's watchdog commands zero. It trips a
+    # timeout (3 ms) and at most a check period after the last input arrived;
+    # here, five processes on two cores, the zero's stamp came 4 ms after the
+    # last wrench's on a quiet machine and 20 and 36 ms on loaded ones (the
+    # processes' scheduling). The bound catches a watchdog that does not trip
+    # or trips on the wrong time scale; the drive's own stop after a kill is
+    # test_faults.py's (the drive's clock, 10 % of its speed within 20 ms).
     processes.procs['force_sensor'].kill()
     processes.procs['force_sensor'].wait()
     spin_until(test_node, lambda: False, 0.5)
@@ -296,7 +306,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     for name, proc in processes.procs.items():
         if name != 'force_sensor':
             assert proc.poll() is None, f'{name} died'
-    assert delay < 0.020
+    assert delay < WATCHDOG_BOUND_S, delay
 
 
 def test_realtime_run_splits_tissue_like_the_simulator(tmp_path):

@@ -48,7 +48,7 @@ TIMEOUT_S = 0.05
 class Client:
     """The test's node: lifecycle service calls, commands, joint states, drive status."""
 
-    def __init__(self, listen_to_commands=False):
+    def __init__(self, listen_to_commands=False, commander=False):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(COMMANDER, context=self.context)
@@ -70,8 +70,23 @@ class Client:
                 TransitionEvent, f'{NAMESPACE}/{name}/transition_event',
                 lambda m, name=name: self.events[name].append(
                     (m.start_state.label, m.goal_state.label)), 10)
-        self._clients = {}
+        # Every entity exists before the executor spins on its thread: one
+        # created from this thread meanwhile races the executor's wait set
+        # (rclpy's executors are not made for it), and a failed spin_once then
+        # ended the spinner, leaving every later call "no answer".
+        self._clients = {
+            (name, service): self.node.create_client(srv_type,
+                                                     f'{NAMESPACE}/{name}/{service}')
+            for name in MANAGED
+            for srv_type, service in ((GetState, 'get_state'),
+                                      (GetAvailableTransitions, 'get_available_transitions'),
+                                      (ChangeState, 'change_state'))}
+        # Only where this node commands: a drive following another source
+        # would see it as a foreign publisher and not follow.
+        self._command_pub = self.node.create_publisher(
+            JointState, topics.COMMAND, realtime_qos()) if commander else None
         self._commanding = threading.Event()
+        self._spin_error = None
         self._spinner = threading.Thread(target=self._spin_forever, daemon=True)
         self._spinner.start()
 
@@ -79,8 +94,13 @@ class Client:
         while self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.01)
-            except Exception:  # noqa: BLE001 - the context shut down meanwhile
+            except Exception as exc:  # noqa: BLE001 - reported by the next call
+                if self.context.ok():
+                    self._spin_error = exc
                 return
+
+    def _check_spinner(self):
+        assert self._spin_error is None, f'the test node stopped spinning: {self._spin_error!r}'
 
     def _on_state(self, data):
         layout = self._layout.joint_states
@@ -99,11 +119,8 @@ class Client:
 
     # ------------------------------------------------------------ lifecycle services
     def _call(self, node, srv_type, service, request, timeout_s=10.0, attempts=1):
-        key = (node, service)
-        if key not in self._clients:
-            self._clients[key] = self.node.create_client(srv_type,
-                                                         f'{NAMESPACE}/{node}/{service}')
-        client = self._clients[key]
+        client = self._clients[(node, service)]
+        assert client.srv_type is srv_type, (node, service)
         assert client.wait_for_service(timeout_sec=30.0), f'no {node}/{service}'
         # wait_for_service sees the server's request reader; the client's own
         # response reader may not be matched yet, and DDS then drops the first
@@ -115,6 +132,7 @@ class Client:
                 time.sleep(0.002)
             if future.done():
                 return future.result()
+            self._check_spinner()
         raise AssertionError(f'{node}/{service}: no answer')
 
     def state(self, node):
@@ -141,7 +159,8 @@ class Client:
     # ------------------------------------------------------------ commands and waiting
     def command_forever(self, speed):
         """Publish fresh commands of ``speed`` on x about every millisecond, on a thread."""
-        pub = self.node.create_publisher(JointState, topics.COMMAND, realtime_qos())
+        pub = self._command_pub
+        assert pub is not None, 'Client(commander=True) commands'
         self._commanding.set()
 
         def run():
@@ -223,7 +242,7 @@ def test_drive_moves_only_while_active_and_deactivation_halts_it(processes):
     proc = processes.start('drive_sim', overrides={
         'timing_mode': 'realtime', 'axes': 3, 'autostart': False,
         'command_source': f'/{COMMANDER}', 'command_timeout_s': TIMEOUT_S})
-    cli = Client()
+    cli = Client(commander=True)
     try:
         node = 'drive_sim'
         assert cli.state(node) == 'unconfigured', processes.logs[node].read_text()
