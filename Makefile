@@ -57,7 +57,7 @@ test: build $(LIVE_CLIENT)
 	$(RUN) colcon test --return-code-on-test-failure --event-handlers console_direct- \
 		--pytest-args -q -p no:cacheprovider
 	$(RUN) colcon test-result --verbose
-	$(RUN) python -m pytest -q -p no:cacheprovider test
+	$(RUN) python -m pytest -q -p no:cacheprovider --durations=15 test
 
 bench: build
 	rm -rf $(OUT)/bench
