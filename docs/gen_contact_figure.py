@@ -4,6 +4,11 @@ Run from the workspace root with the workspace sourced (about a minute):
 
     python docs/gen_contact_figure.py docs/figures/contact_chatter.png
 
+and the hold in the realtime graph on the ball-screw device, RUNS runs of the
+three controllers, each graph run's bags under OUT (about 30 s a run):
+
+    python docs/gen_contact_figure.py --realtime RUNS OUT
+
 The default scenario's 0.2 N hold (docs/design.md, *Contact without chatter*),
 simulated in-process with the printed Eq 14 (``situation.exit_lookahead_s: 0``),
 with the lookahead alone and with the default rule (the lookahead and the
@@ -172,5 +177,41 @@ def main(path):
         print(f'  {controller}: {cells[0]}, {cells[1]}')
 
 
+def realtime_holds(runs, out_dir, device=BALLSCREW):
+    """Print the hold's peak-to-peak motion of ``runs`` realtime graph runs per controller.
+
+    Each run is ``chisel graph --mode realtime --controller all --duration 4.7``
+    on ``device``; the window is the simulator's (the bag's time from its first
+    sample, the sensor's scenario time), the position the drive's measured one
+    (``/chisel/joint_states``, encoder-quantized on a device with an encoder).
+    """
+    import subprocess
+
+    from chisel_analysis.run_data import read_run
+
+    results = {c: [] for c in CONTROLLERS}
+    for i in range(runs):
+        run_dir = Path(out_dir) / f'run{i}'
+        subprocess.run(['chisel', 'graph', '--mode', 'realtime', '--controller', 'all',
+                        '--device', str(device), '--scenario', str(SCENARIO),
+                        '--duration', '4.7', '--out', str(run_dir)], check=True,
+                       stdout=subprocess.DEVNULL)
+        for controller in CONTROLLERS:
+            run = read_run(run_dir / controller / 'bag')
+            t = run.time_s
+            hold = (t >= HOLD[0]) & (t < HOLD[1])
+            y = run.drive_position_m[hold, Y]
+            results[controller].append((1e6 * (y.max() - y.min()), 1e6 * y.min(),
+                                        1e6 * y.max(), 100 * run.contact[hold].mean()))
+    print(f'Realtime, {device.name}, {runs} run(s), peak-to-peak {HOLD[0]}–{HOLD[1]} s [um]'
+          ' (min … max, in contact):')
+    for controller, rows in results.items():
+        cells = ', '.join(f'{p:.2f} ({lo:.1f} … {hi:.1f}, {c:.0f} %)' for p, lo, hi, c in rows)
+        print(f'  {controller}: {cells}')
+
+
 if __name__ == '__main__':
-    main(sys.argv[1] if len(sys.argv) > 1 else 'docs/figures/contact_chatter.png')
+    if len(sys.argv) > 1 and sys.argv[1] == '--realtime':
+        realtime_holds(int(sys.argv[2]), sys.argv[3])
+    else:
+        main(sys.argv[1] if len(sys.argv) > 1 else 'docs/figures/contact_chatter.png')
