@@ -71,9 +71,11 @@ class Client:
                 lambda m, name=name: self.events[name].append(
                     (m.start_state.label, m.goal_state.label)), 10)
         # Every entity exists before the executor spins on its thread: one
-        # created from this thread meanwhile races the executor's wait set
-        # (rclpy's executors are not made for it), and a failed spin_once then
-        # ended the spinner, leaving every later call "no answer".
+        # created from this thread meanwhile races the executor (ros2/rclpy
+        # issue 564, open: create_client/create_subscription from a second
+        # thread can fail an assertion inside spin_once), and a failed
+        # spin_once ended the spinner silently, every later call then "no
+        # answer" — the suspected cause of CI's get_state failure, not proven.
         self._clients = {
             (name, service): self.node.create_client(srv_type,
                                                      f'{NAMESPACE}/{name}/{service}')
