@@ -54,6 +54,18 @@ IDLE_CHUNK_LIMIT = 4 * 1024 * 1024
 #: Idle time [ns] needed to close a chunk, and to write one message.
 CLOSE_CHUNK_NS = 300_000
 WRITE_NS = 30_000
+#: Lock-step: queued messages are written in batches (``BagWriter.write_many``,
+#: the same bytes as one ``write`` each) of at least BATCH_MIN: below it the
+#: batch's fixed cost makes one ``write`` per message faster (per message,
+#: measured: 4.6 us one at a time, 5.0 us in batches of 12, 2.0 us in batches
+#: of 60). The queue waits for that many unless a flush is due; BATCH_NS is
+#: the deadline's allowance per batched message, BATCH_MAX the largest batch.
+#: Realtime writes one message at a time: batches there saved 0.016 core but
+#: moved the loop's p99 from 0.40 to 0.58 ms (docs/results.md, "Lock-step in
+#: one process").
+BATCH_MIN = 48
+BATCH_MAX = 512
+BATCH_NS = 4_000
 
 #: Flush (close the chunk, write, fsync) at least this often [s].
 FLUSH_INTERVAL_S = 1.0
@@ -215,12 +227,19 @@ class RecorderNode(GraphNode):
             queue.clear()
             return False
         clock = time.time_ns
+        due = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
+        batched = self.mode == 'lockstep'
+        if batched and len(queue) < BATCH_MIN and not due:
+            return False  # more to come: written in a batch
         while queue and clock() < until_ns - WRITE_NS:
+            room = (until_ns - WRITE_NS - clock()) // BATCH_NS
+            if batched and len(queue) >= BATCH_MIN and room >= BATCH_MIN:
+                self._write_batch(min(len(queue), BATCH_MAX, room))
+                continue
             topic, data, t_ns = queue.popleft()
             self._write(topic, data, t_ns)
             if data is not None:
                 self._chunk_bytes += len(data)
-        due = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
         if (due or self._chunk_bytes >= IDLE_CHUNK_SIZE) and clock() < until_ns - CLOSE_CHUNK_NS \
                 or self._chunk_bytes >= IDLE_CHUNK_FORCE:
             self._chunk_bytes = 0
@@ -249,6 +268,24 @@ class RecorderNode(GraphNode):
         if queue:
             self.dropped += len(queue)
             queue.clear()
+
+    def _write_batch(self, n):
+        """Write up to ``n`` queued messages in one batch (up to a topic to register)."""
+        queue = self._queue
+        names, datas, times = [], [], []
+        while queue and len(datas) < n and queue[0][1] is not None:
+            topic, data, t_ns = queue.popleft()
+            names.append(topic)
+            datas.append(data)
+            times.append(t_ns)
+        if not datas:  # a topic to register first
+            self._write(*queue.popleft())
+            return
+        try:
+            self.writer.write_many(names, datas, times)
+        except OSError as exc:
+            self._report(exc, names[0])
+        self._chunk_bytes += sum(map(len, datas))
 
     def _write(self, topic, data, t_ns):
         try:

@@ -356,7 +356,7 @@ def format_bench(figures):
         lines.append(f"  {phase:12s} position {_fmt(r.get('position_rms_ratio'))}"
                      f"  velocity {_fmt(r.get('velocity_rms_ratio'))}  (realtime / lock-step)")
     lines.append(f"lock-step: {lk.get('steps')} steps in {_fmt(lk.get('stepping_s'), 2)} s,"
-                 f" {_fmt(lk.get('steps_per_s'), 0)} steps/s (target >= 2000; real time is"
+                 f" {_fmt(lk.get('steps_per_s'), 0)} steps/s (target >= 5000; real time is"
                  f" {1.0 / rt.get('control_period_s', 0.001):.0f})")
     lines.extend(compute)
     return '\n'.join(lines)

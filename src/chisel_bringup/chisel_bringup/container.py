@@ -10,9 +10,8 @@ permits (one log line says what was set; ``CHISEL_RT_PRIORITY=0`` turns it off).
 
 Why (docs/graph.md, "Deployment shapes"): on two cores each 1 kHz link between
 processes costs about a third of a core before any computation. In one process
-the links between the composed nodes go past DDS in realtime
-(``chisel_common.intra_process.IntraProcess``, docs/graph.md "Intra-process delivery") and
-are Fast DDS intra-process deliveries in lock-step.
+the links between the composed nodes go past DDS, in realtime and in lock-step
+(``chisel_common.intra_process.IntraProcess``, docs/graph.md "Intra-process delivery").
 """
 
 import argparse

@@ -42,7 +42,7 @@ class ProcessContext:
         timers, as for a node a test builds.
     intra_process : chisel_common.intra_process.IntraProcess, optional
         Delivery of the signal topics between this process's nodes past DDS
-        (realtime). Needs ``loop``, which drains it. ``None``: DDS throughout.
+        (realtime and lock-step). Needs ``loop``, which drains it. ``None``: DDS throughout.
 
     Raises
     ------
@@ -80,8 +80,8 @@ class ProcessContext:
 
         The loop runs idle work only when no subscription callback is ready; a
         callback made here tells it one ran. A raw subscription to a topic
-        that this process publishes is served by the intra-process delivery in
-        realtime; ``guarded``: the caller guards the topic with a
+        that this process publishes is served by the intra-process delivery;
+        ``guarded``: the caller guards the topic with a
         :class:`~chisel_common.guards.PublisherGuard`, which needs a DDS
         reader to count the publishers (returned).
         """

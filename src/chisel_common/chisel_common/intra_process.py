@@ -6,6 +6,9 @@ from chisel_common import topics
 
 __all__ = ['IntraProcess', 'IntraProcessPublisher', 'ServedSubscription']
 
+#: The timing modes whose nodes are served (every graph mode).
+SERVED_MODES = ('realtime', 'lockstep')
+
 
 class IntraProcess:
     """Delivery of the graph's signal topics between the nodes of one process, past DDS.
@@ -22,13 +25,14 @@ class IntraProcess:
     :class:`~chisel_common.loop.ControlLoop` calls them in order on the
     executor's thread: the same bytes, the same callbacks, no copy through DDS.
 
-    Scope: realtime mode, raw (serialized) subscriptions, the topics in
-    :data:`chisel_common.topics.GRAPH_TOPICS` whose publishing node
+    Scope: realtime and lock-step mode, raw (serialized) subscriptions, the
+    topics in :data:`chisel_common.topics.GRAPH_TOPICS` whose publishing node
     (:data:`chisel_common.topics.PUBLISHER_NODE`) runs in this process.
-    Lock-step keeps DDS throughout (its bit-exact runs are judged against
-    the simulator). A served subscriber has no DDS reader, so DDS readers
-    elsewhere (a recorder process, a test, ``ros2 topic echo``) still get
-    every message, and the publisher skips DDS when it has none; a
+    Lock-step's nodes wait for stamps, not time, so the delivery changes no
+    value (the lock-step graph equals the simulator as before); its ring's
+    one DDS hop is then the drive's ``/clock``. A served subscriber has no
+    DDS reader, so DDS readers elsewhere (a recorder process, a test,
+    ``ros2 topic echo``) still get every message, and the publisher skips DDS when it has none; a
     subscriber that guards its topic against intruders
     (:class:`~chisel_common.guards.PublisherGuard`) keeps a DDS reader that
     only counts the topic's publishers (best effort, depth 1; every message on
@@ -51,8 +55,8 @@ class IntraProcess:
         self._queue = collections.deque()
 
     def serves(self, node, topic):
-        """Return whether ``topic`` goes past DDS for ``node`` (realtime, published here)."""
-        return topic in self.topics and getattr(node, 'mode', None) == 'realtime'
+        """Return whether ``topic`` goes past DDS for ``node`` (a graph mode, published here)."""
+        return topic in self.topics and getattr(node, 'mode', None) in SERVED_MODES
 
     def add_subscriber(self, topic, callback, hidden=True):
         """Deliver ``topic`` to ``callback(data)``; ``hidden``: it has no DDS reader."""

@@ -254,8 +254,8 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     before_spin : callable, optional
         ``before_spin(nodes)`` once every node is built.
     intra_process : iterable of str, optional
-        Names of the nodes built here: links between them go past DDS in
-        realtime (:class:`~chisel_common.intra_process.IntraProcess`).
+        Names of the nodes built here: links between them go past DDS
+        (:class:`~chisel_common.intra_process.IntraProcess`).
         ``None``: DDS for every link.
     priority_below : int
         Realtime: run this many SCHED_FIFO priorities below the control

@@ -74,7 +74,9 @@ def test_intra_process_serves_only_the_topics_published_here():
         def __init__(self, mode):
             self.mode = mode
     assert intra.serves(_Node('realtime'), topics.WRENCH)
-    assert not intra.serves(_Node('lockstep'), topics.WRENCH)  # lock-step keeps DDS
+    # Lock-step too: its ring's one DDS hop is then /clock (docs/graph.md).
+    assert intra.serves(_Node('lockstep'), topics.WRENCH)
+    assert not intra.serves(_Node('replay'), topics.WRENCH)  # no such mode: DDS
     assert not intra.serves(_Node('realtime'), topics.COMMAND)  # its publisher is elsewhere
     assert not intra.serves(_Node('realtime'), topics.DIAGNOSTICS)
 

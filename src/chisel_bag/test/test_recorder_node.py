@@ -1,0 +1,129 @@
+"""The recorder node's idle writing: batched, in order, every message, read back by rosbags.
+
+A recorder in a process with a control loop queues what it receives and writes
+it as idle work (``_idle_write``); in lock-step in batches of at least
+``BATCH_MIN`` through ``BagWriter.write_many`` (the same bytes as one ``write``
+each, test_mcap_batch.py), in realtime one at a time. Here a real lock-step
+``RecorderNode`` in an rclpy context, fed
+through its subscription callbacks, must hold back a short queue until a flush
+is due, write a long one with a topic that first appears in its middle, write
+nothing past a deadline already gone, and leave a bag whose every message, in
+order and byte for byte, the independent ``rosbags`` reader returns.
+"""
+
+from pathlib import Path
+
+from geometry_msgs.msg import WrenchStamped
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import Reader
+from sensor_msgs.msg import JointState
+
+from chisel_bag import recorder_node
+from chisel_bag.recorder_node import BATCH_MIN, RecorderNode
+from chisel_common import topics
+from chisel_common.context import ProcessContext
+from chisel_common.loop import ControlLoop
+
+
+def _wrench(k):
+    msg = WrenchStamped()
+    msg.header.stamp.nanosec = k
+    msg.wrench.force.y = 0.5 * k
+    return serialize_message(msg)
+
+
+def _joints(k):
+    return serialize_message(JointState(name=['x', 'y', 'z'], position=[1e-3 * k] * 3))
+
+
+def test_idle_writes_batches_in_order_and_every_message(tmp_path, monkeypatch):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    bag = tmp_path / 'bag'
+    node = RecorderNode(
+        process_context=ProcessContext(ControlLoop()), context=context,
+        parameter_overrides=[Parameter('output_dir', value=str(bag)),
+                             Parameter('timing_mode', value='lockstep'),
+                             Parameter('topics',
+                                       value=f'{topics.WRENCH},{topics.JOINT_STATES}')])
+    try:
+        wrench, joints = node._callback(topics.WRENCH), node._callback(topics.JOINT_STATES)
+        far = 2**62
+        batches = []
+        write_many = node.writer.write_many
+        monkeypatch.setattr(node.writer, 'write_many',
+                            lambda names, *a: batches.append(len(names)) or write_many(names, *a))
+        # A short queue waits for a batch while no flush is due.
+        monkeypatch.setattr(node, '_last_flush', 1e18)
+        sent = [(topics.WRENCH, _wrench(k)) for k in range(10)]
+        for _, data in sent:
+            wrench(data)
+        assert len(sent) + 1 < BATCH_MIN  # the premise: a short queue
+        assert not node._idle_write(far)
+        assert len(node._queue) == 11 and node.writer.message_count == 0  # 10 and the topic
+        # A long one, the second topic first appearing in its middle: written.
+        for k in range(10, 200):
+            topic, data = (topics.JOINT_STATES, _joints(k)) if k % 3 == 0 and k > 40 \
+                else (topics.WRENCH, _wrench(k))
+            (joints if topic == topics.JOINT_STATES else wrench)(data)
+            sent.append((topic, data))
+        # A deadline already past writes nothing.
+        assert node._idle_write(0)
+        assert node.writer.message_count == 0
+        assert not node._idle_write(far)
+        assert not node._queue and node.writer.message_count == len(sent)
+        # Two batches: up to the second topic's registration, and the rest.
+        first_joint = next(i for i, (topic, _) in enumerate(sent)
+                           if topic == topics.JOINT_STATES)
+        assert batches == [first_joint, len(sent) - first_joint], batches
+        # A few more, held back, then written at the flush that is due.
+        for k in range(200, 205):
+            wrench(_wrench(k))
+            sent.append((topics.WRENCH, _wrench(k)))
+        assert not node._idle_write(far) and len(node._queue) == 5
+        monkeypatch.setattr(node, '_last_flush', 0.0)
+        assert not node._idle_write(far) and not node._queue
+        assert node.writer.message_count == len(sent)
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+    with Reader(Path(bag)) as reader:
+        got = [(connection.topic, bytes(data)) for connection, _, data in reader.messages()]
+    assert got == sent
+
+
+@pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
+def test_single_writes_give_the_same_messages(tmp_path, monkeypatch, mode):
+    # Realtime writes each message at once, as lock-step does with the batch
+    # threshold out of reach: the bag rosbags reads holds every message.
+    monkeypatch.setattr(recorder_node, 'BATCH_MIN', 10**9)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    bag = tmp_path / 'single'
+    node = RecorderNode(
+        process_context=ProcessContext(ControlLoop()), context=context,
+        parameter_overrides=[Parameter('output_dir', value=str(bag)),
+                             Parameter('timing_mode', value=mode),
+                             Parameter('topics', value=topics.WRENCH)])
+    try:
+        wrench = node._callback(topics.WRENCH)
+        batches = []
+        monkeypatch.setattr(node.writer, 'write_many', batches.append)
+        sent = [_wrench(k) for k in range(100)]
+        for data in sent:
+            wrench(data)
+        if mode == 'lockstep':
+            monkeypatch.setattr(node, '_last_flush', 0.0)  # due: written without a batch
+        assert not node._idle_write(2**62) and node.writer.message_count == 100
+        assert batches == []
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    with Reader(Path(bag)) as reader:
+        assert [bytes(d) for _, _, d in reader.messages()] == sent
