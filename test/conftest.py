@@ -30,6 +30,19 @@ EXECUTABLES = {
 
 
 @pytest.fixture(scope='session', autouse=True)
+def sigint_interrupts():
+    """Give SIGINT Python's default handler for the run, so the processes started get the default.
+
+    Started in the background by a shell without job control (``nohup make
+    test &`` in a script), the run inherits SIGINT ignored, and so would every
+    node and ``chisel`` process a test starts and stops with SIGINT.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+@pytest.fixture(scope='session', autouse=True)
 def ros_domain():
     """One DDS domain for this test run, discovery on localhost only."""
     domain = random.randint(100, 199)

@@ -1,0 +1,18 @@
+"""Shared fixture of the chisel_bringup tests: SIGINT as a terminal delivers it."""
+
+import signal
+
+import pytest
+
+
+@pytest.fixture(scope='session', autouse=True)
+def sigint_interrupts():
+    """Give SIGINT Python's default handler for the run (and so its children's default).
+
+    A command started in the background by a shell without job control
+    (``nohup make test &`` in a script) inherits SIGINT ignored, and Python
+    then installs no handler: the tests of what a SIGINT does would see none.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
