@@ -454,8 +454,10 @@ def test_container_drive_driven_by_hand(processes, tmp_path):
         before, rest = _halted(cli.states_since(t_call - 5_000_000), t_m)
         assert before[0] <= t_off and rest[0][0] >= t_call, (t_call, before, rest[0], t_off)
         assert abs(rest[0][2]) > 1e-6 and len(rest) > 50, rest[:3]
-        assert cli.set('drive_sim', 'activate')
+        # Counted before the call: in one process the drive's status after the
+        # activation can arrive before the service's answer does.
         n_status = len(cli.status)
+        assert cli.set('drive_sim', 'activate')
         assert cli.wait(lambda: 'following /chisel/admittance' in cli.status[n_status:], 20.0), \
             cli.status
         _stop_container(processes, proc, cli)
