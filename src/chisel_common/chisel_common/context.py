@@ -84,12 +84,25 @@ class ProcessContext:
         ``guarded``: the caller guards the topic with a
         :class:`~chisel_common.guards.PublisherGuard`, which needs a DDS
         reader to count the publishers (returned).
+
+        Once :meth:`release` has run for ``node`` the callback is not called
+        again: rclpy's EventsExecutor still delivers a message it queued
+        before the subscription was destroyed (in a lifecycle cleanup, while
+        commands flow), and the callback would then find its node's driver
+        gone (a drive process died so on ``cleanup``, test_lifecycle.py).
         """
         loop = self.loop
+        alive = [True]
+        self._owned[node].append(lambda: alive.__setitem__(0, False))
         if loop is None:
-            return node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+            def live(msg):
+                if alive[0]:
+                    callback(msg)
+            return node.create_subscription(msg_type, topic, live, qos, raw=raw)
 
         def counted(msg):
+            if not alive[0]:
+                return
             loop.activity += 1
             callback(msg)
         if loop.cpu_account is not None:

@@ -51,6 +51,35 @@ def test_a_standalone_context_makes_plain_rclpy_endpoints():
         rclpy.try_shutdown(context=context)
 
 
+@pytest.mark.parametrize('with_loop', [False, True])
+def test_a_released_nodes_subscription_callbacks_do_not_run(with_loop):
+    # rclpy's EventsExecutor can still call a subscription's callback for a
+    # message it queued before a lifecycle cleanup destroyed the subscription;
+    # the node's driver is gone by then (a drive died so). The callback rclpy
+    # holds is called here as the executor would call it.
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('drive_sim', namespace='/chisel', context=context)
+        node.mode = 'realtime'
+        loop = ControlLoop() if with_loop else None
+        process = ProcessContext(loop=loop)
+        got = []
+        sub = process.subscribe(node, JointState, topics.COMMAND, got.append,
+                                qos_profile('realtime', subscription=True), raw=True)
+        sub.callback(b'first')
+        process.release(node)
+        sub.callback(b'after the release')
+        assert got == [b'first']
+        if with_loop:
+            assert loop.activity == 1  # the dropped call is no activity either
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_loop_spin_drains_the_delivery_it_is_given():
     clock = [0]
     loop = ControlLoop(clock_ns=lambda: clock[0])
