@@ -74,8 +74,9 @@ class Client:
         # created from this thread meanwhile races the executor (ros2/rclpy
         # issue 564, open: create_client/create_subscription from a second
         # thread can fail an assertion inside spin_once), and a failed
-        # spin_once ended the spinner silently, every later call then "no
-        # answer" — the suspected cause of CI's get_state failure, not proven.
+        # spin_once would end the spinner silently, every later call then "no
+        # answer". (CI's get_state failure of 2026-12-23 was the drive's
+        # process dying on cleanup instead: docs/design.md, Managed nodes.)
         self._clients = {
             (name, service): self.node.create_client(srv_type,
                                                      f'{NAMESPACE}/{name}/{service}')
