@@ -11,6 +11,7 @@ nothing past a deadline already gone, and leave a bag whose every message, in
 order and byte for byte, the independent ``rosbags`` reader returns.
 """
 
+import contextlib
 from pathlib import Path
 
 from geometry_msgs.msg import WrenchStamped
@@ -39,17 +40,27 @@ def _joints(k):
     return serialize_message(JointState(name=['x', 'y', 'z'], position=[1e-3 * k] * 3))
 
 
-def test_idle_writes_batches_in_order_and_every_message(tmp_path, monkeypatch):
+@contextlib.contextmanager
+def _recorder(bag, mode, recorded):
+    """A recorder node on a control loop in its own context; closed and shut down after."""
     context = rclpy.Context()
     rclpy.init(context=context)
-    bag = tmp_path / 'bag'
     node = RecorderNode(
         process_context=ProcessContext(ControlLoop()), context=context,
         parameter_overrides=[Parameter('output_dir', value=str(bag)),
-                             Parameter('timing_mode', value='lockstep'),
-                             Parameter('topics',
-                                       value=f'{topics.WRENCH},{topics.JOINT_STATES}')])
+                             Parameter('timing_mode', value=mode),
+                             Parameter('topics', value=recorded)])
     try:
+        yield node
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_idle_writes_batches_in_order_and_every_message(tmp_path, monkeypatch):
+    bag = tmp_path / 'bag'
+    with _recorder(bag, 'lockstep', f'{topics.WRENCH},{topics.JOINT_STATES}') as node:
         wrench, joints = node._callback(topics.WRENCH), node._callback(topics.JOINT_STATES)
         far = 2**62
         batches = []
@@ -87,10 +98,6 @@ def test_idle_writes_batches_in_order_and_every_message(tmp_path, monkeypatch):
         monkeypatch.setattr(node, '_last_flush', 0.0)
         assert not node._idle_write(far) and not node._queue
         assert node.writer.message_count == len(sent)
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
     with Reader(Path(bag)) as reader:
         got = [(connection.topic, bytes(data)) for connection, _, data in reader.messages()]
@@ -102,15 +109,8 @@ def test_single_writes_give_the_same_messages(tmp_path, monkeypatch, mode):
     # Realtime writes each message at once, as lock-step does with the batch
     # threshold out of reach: the bag rosbags reads holds every message.
     monkeypatch.setattr(recorder_node, 'BATCH_MIN', 10**9)
-    context = rclpy.Context()
-    rclpy.init(context=context)
     bag = tmp_path / 'single'
-    node = RecorderNode(
-        process_context=ProcessContext(ControlLoop()), context=context,
-        parameter_overrides=[Parameter('output_dir', value=str(bag)),
-                             Parameter('timing_mode', value=mode),
-                             Parameter('topics', value=topics.WRENCH)])
-    try:
+    with _recorder(bag, mode, topics.WRENCH) as node:
         wrench = node._callback(topics.WRENCH)
         batches = []
         monkeypatch.setattr(node.writer, 'write_many', batches.append)
@@ -121,9 +121,5 @@ def test_single_writes_give_the_same_messages(tmp_path, monkeypatch, mode):
             monkeypatch.setattr(node, '_last_flush', 0.0)  # due: written without a batch
         assert not node._idle_write(2**62) and node.writer.message_count == 100
         assert batches == []
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
     with Reader(Path(bag)) as reader:
         assert [bytes(d) for _, _, d in reader.messages()] == sent

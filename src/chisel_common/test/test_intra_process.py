@@ -4,6 +4,7 @@ A node gets its process's delivery only through the :class:`ProcessContext` it
 is handed; a context without one (a node a test builds) changes nothing.
 """
 
+import contextlib
 import os
 import random
 import time
@@ -27,15 +28,25 @@ def test_a_context_without_a_loop_has_no_intra_process_delivery():
         ProcessContext(intra_process=IntraProcess(['force_sensor']))
 
 
-def test_a_standalone_context_makes_plain_rclpy_endpoints():
-    # No loop, no delivery: DDS publishers and subscriptions, an rcl timer.
+@contextlib.contextmanager
+def _realtime_node(name):
+    """A realtime-mode rclpy node ``/chisel/<name>`` in its own context, destroyed after."""
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        node = rclpy.create_node('force_sensor', namespace='/chisel', context=context)
+        node = rclpy.create_node(name, namespace='/chisel', context=context)
         node.mode = 'realtime'
+        yield node
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_standalone_context_makes_plain_rclpy_endpoints():
+    # No loop, no delivery: DDS publishers and subscriptions, an rcl timer.
+    with _realtime_node('force_sensor') as node:
         standalone = ProcessContext()
         qos = qos_profile('realtime')
         pub = standalone.publisher(node, JointState, topics.WRENCH, qos)
@@ -46,9 +57,6 @@ def test_a_standalone_context_makes_plain_rclpy_endpoints():
         timer = standalone.create_timer(node, 0.0025, lambda: None)
         assert timer.timer_period_ns == 2_500_000
         timer.cancel()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 @pytest.mark.parametrize('with_loop', [False, True])
@@ -57,13 +65,7 @@ def test_a_released_nodes_subscription_callbacks_do_not_run(with_loop):
     # message it queued before a lifecycle cleanup destroyed the subscription;
     # the node's driver is gone by then (a drive died so). The callback rclpy
     # holds is called here as the executor would call it.
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node('drive_sim', namespace='/chisel', context=context)
-        node.mode = 'realtime'
+    with _realtime_node('drive_sim') as node:
         loop = ControlLoop() if with_loop else None
         process = ProcessContext(loop=loop)
         got = []
@@ -75,9 +77,6 @@ def test_a_released_nodes_subscription_callbacks_do_not_run(with_loop):
         assert got == [b'first']
         if with_loop:
             assert loop.activity == 1  # the dropped call is no activity either
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def test_loop_spin_drains_the_delivery_it_is_given():
