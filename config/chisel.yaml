@@ -95,6 +95,7 @@
       gain_per_s: 30.0             # C_mf: the form of Eq 18, 10x the gain
       alpha: 1.46
       time_constant_s: 0.42
+      integral_per_s: 2.0          # + k w_i / s: the drive's d and a wrong K_m (design.md)
       drive_time_constant_s: [0.00493, 0.00491, 0.00576]   # the drive it inverts (Eq 8)
       drive_gain: [1.0, 1.0, 1.0]
     velocity_limit_m_s: 0.76

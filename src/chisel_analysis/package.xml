@@ -23,6 +23,7 @@
   <exec_depend>python3-distributed-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-mcap-pip</test_depend>
   <test_depend>rclpy</test_depend>

@@ -7,7 +7,9 @@
   + C_mf (x_ref,k - x_d,k)``, the drive's exact inverse
   (:class:`~chisel_admittance.drive_inverse.DriveInverse`) taking the drive
   from the reference velocity at ``t_k`` to the one at ``t_k+1`` (which the
-  virtual model computes), plus a phase lead of higher gain.
+  virtual model computes), plus a phase lead of higher gain with integral
+  action (its integral grows with the law's weight and holds on an axis
+  whose command is limited).
 
 Switching law on a running device must not jump the command (a force display
 moves a heavy mass next to a person). Decision: each law has a weight in
@@ -145,6 +147,7 @@ class AdmittanceLaw:
         self.phase_lead.lag_state = other.phase_lead.lag_state.copy()
         if self.mf_lead is not None and other.mf_lead is not None:
             self.mf_lead.lag_state = other.mf_lead.lag_state.copy()
+            self.mf_lead.integral_state = other.mf_lead.integral_state.copy()
         self.controller = other.controller
         self.weights = other.weights
 
@@ -210,13 +213,17 @@ class AdmittanceLaw:
             inverse = self.drive_inverse.command_values(v_next, v_ref)
             unlimited = [u + wm * i for u, i in zip(unlimited, inverse)]
             feedback = [f + wm * c for f, c in zip(feedback, self.mf_lead.output_values(error))]
-            self.mf_lead.advance(error)
         unlimited = [u + f for u, f in zip(unlimited, feedback)]
         limit = self.velocity_limit
         velocity = [min(max(u, -limit), limit) for u in unlimited]
+        limited = [abs(u) > limit for u in unlimited]
+        if mf:
+            # The integral (if any) grows with the law's weight and holds where
+            # the command was limited (anti-windup).
+            self.mf_lead.advance(error, [0.0 if x else wm for x in limited])
         self.phase_lead.advance(error)
         self._ramp_weights()
-        return velocity, unlimited, feedback, error, [abs(u) > limit for u in unlimited]
+        return velocity, unlimited, feedback, error, limited
 
     def _ramp_weights(self):
         i = CONTROLLERS.index(self.controller)

@@ -53,6 +53,9 @@ ADMITTANCE_PARAMETERS = (
               min=1.0, min_exclusive=True, max=100.0),
     ParamSpec('model_following.time_constant_s', 0.42, 'Model following: phase lead T [s].',
               min=0.0, min_exclusive=True, max=100.0),
+    ParamSpec('model_following.integral_per_s', 2.0,
+              'Model following: integral action C_mf += k w_i / s, the corner w_i [1/s]'
+              ' (0: none; every group, docs/design.md).', min=0.0, max=100.0),
     *_drive_model('', 'Model following', (0.00493, 0.00491, 0.00576), 'x, y, z'),
     ParamSpec('velocity_limit_m_s', 0.76, 'Command limit [m/s] (device maximum 0.76).',
               min=0.0, min_exclusive=True, max=0.76),
@@ -100,14 +103,15 @@ def make_admittance_law(params):
 
 def _law(params, prefix, limit, num_axes):
     # The model-following lead of every group has the form of Eq 18 with the
-    # translations' alpha and T; its gain is per group.
+    # translations' alpha, T and integral corner; its gain is per group.
     dt = params['control_period_s']
     lead = PhaseLead(params[f'{prefix}phase_lead.gain_per_s'],
                      params[f'{prefix}phase_lead.alpha'],
                      params[f'{prefix}phase_lead.time_constant_s'], dt, num_axes)
     mf_lead = PhaseLead(params[f'{prefix}model_following.gain_per_s'],
                         params['model_following.alpha'],
-                        params['model_following.time_constant_s'], dt, num_axes)
+                        params['model_following.time_constant_s'], dt, num_axes,
+                        params['model_following.integral_per_s'])
     inverse = DriveInverse(params[f'{prefix}model_following.drive_time_constant_s'],
                            params[f'{prefix}model_following.drive_gain'], dt, num_axes)
     return AdmittanceLaw(lead, params['controller'], params[limit], params['switch_ramp_s'],

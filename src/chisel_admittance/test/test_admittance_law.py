@@ -9,9 +9,9 @@ DT = 0.001
 T_M = (0.00493, 0.00491, 0.00576)
 
 
-def law(controller='two_dof', ramp=0.05, model_following=False):
-    mf = (PhaseLead(30.0, 1.46, 0.42, DT), DriveInverse(T_M, 1.0, DT)) \
-        if model_following else None
+def law(controller='two_dof', ramp=0.05, model_following=False, integral_per_s=0.0):
+    mf = (PhaseLead(30.0, 1.46, 0.42, DT, integral_per_s=integral_per_s),
+          DriveInverse(T_M, 1.0, DT)) if model_following else None
     return AdmittanceLaw(PhaseLead(3.0, 1.46, 0.42, DT), controller, 0.76, ramp,
                          model_following=mf)
 
@@ -163,3 +163,33 @@ def test_switching_to_and_from_model_following_ramps_without_a_jump(first, secon
     # difference (plus the lag states' drift over one cycle).
     assert max(abs(np.diff(commands))) < difference / 50 * 1.5
     assert a.blend == 1.0 and a.weights[a.available.index(first)] == 1.0
+
+
+def test_model_following_integral_holds_where_limited_and_grows_with_the_weight():
+    # docs/design.md, "Integral action": s_k+1 = s_k + g dt e_k, g = the law's weight,
+    # 0 on an axis whose command is limited (anti-windup).
+    zero = [0.0] * 3
+    a = law('model_following', model_following=True, integral_per_s=2.0)
+    # x: a 1 m error saturates the command; y: 1 mm does not; z: none.
+    cmd = a.step([1.0, 1e-3, 0.0], zero, zero, zero, zero, zero)
+    assert cmd.limited.tolist() == [True, False, False]
+    np.testing.assert_allclose(a.mf_lead.integral_state, [0.0, DT * 1e-3, 0.0], rtol=1e-12)
+    # The next output carries k w_i s on y: 30 * 2 * 1e-6 above the lead alone.
+    lead_only = law('model_following', model_following=True)
+    lead_only.step([1.0, 1e-3, 0.0], zero, zero, zero, zero, zero)
+    args = ([0.0, 1e-3, 0.0], zero, zero, zero, zero, zero)
+    difference = a.step(*args).velocity_m_s - lead_only.step(*args).velocity_m_s
+    np.testing.assert_allclose(difference, [0.0, 30.0 * 2.0 * DT * 1e-3, 0.0], rtol=1e-9,
+                               atol=1e-15)
+    # With 2 DOF selected (model following's weight 0) the integral does not move,
+    # so selecting model following later starts it from zero.
+    b = law('two_dof', model_following=True, integral_per_s=2.0)
+    for _ in range(100):
+        b.step([0.0, 1e-3, 0.0], zero, zero, zero, zero, zero)
+    np.testing.assert_array_equal(b.mf_lead.integral_state, [0.0, 0.0, 0.0])
+    # restart() (after a broken loop) clears it; copy_state_from() carries it.
+    c = law('model_following', model_following=True, integral_per_s=2.0)
+    c.copy_state_from(a)
+    np.testing.assert_array_equal(c.mf_lead.integral_state, a.mf_lead.integral_state)
+    a.restart([0.0, 1e-3, 0.0])
+    np.testing.assert_array_equal(a.mf_lead.integral_state, [0.0, 0.0, 0.0])

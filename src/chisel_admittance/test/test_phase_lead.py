@@ -54,3 +54,42 @@ def test_low_and_high_frequency_gains():
 def test_bad_parameters(kw, message):
     with pytest.raises(ValueError, match=message):
         PhaseLead(**kw)
+
+
+# Integral action (docs/design.md, "The model-following controller"):
+# C(s) = k (1 + alpha T s)/(1 + T s) + k w_i / s.
+K_MF, W_I = 30.0, 8.0
+
+
+def test_integral_step_response_is_the_lead_plus_a_ramp():
+    n = 2000
+    e0 = 0.002
+    out = run(PhaseLead(K_MF, ALPHA, T, DT, 1, integral_per_s=W_I), np.full((n, 1), e0))[:, 0]
+    t = np.arange(n) * DT
+    # Inverse transform of C(s)/s: k (1 + (alpha - 1) e^{-t/T}) + k w_i t; the sum
+    # s_k = k dt e0 is exact at the samples (the error held over each period).
+    expected = e0 * K_MF * (1.0 + (ALPHA - 1.0) * np.exp(-t / T) + W_I * t)
+    np.testing.assert_allclose(out, expected, rtol=1e-9)
+
+
+def test_integral_holds_at_zero_grows_with_the_weight_and_reset_clears_it():
+    lead = PhaseLead(K_MF, ALPHA, T, DT, 2, integral_per_s=W_I)
+    for _ in range(10):
+        lead.advance([1e-3, 1e-3], [0.0, 0.25])
+    np.testing.assert_allclose(lead.integral_state, [0.0, 10 * 0.25 * DT * 1e-3], rtol=1e-12)
+    lead.reset([5e-4, 0.0])
+    np.testing.assert_array_equal(lead.integral_state, [0.0, 0.0])
+    np.testing.assert_array_equal(lead.lag_state, [5e-4, 0.0])
+
+
+def test_zero_corner_is_eq18_bit_for_bit():
+    errors = 1e-3 * np.sin(np.arange(500)[:, None] * 0.01 + np.arange(3))
+    plain = run(PhaseLead(K_MF, ALPHA, T, DT, 3), errors)
+    zero = run(PhaseLead(K_MF, ALPHA, T, DT, 3, integral_per_s=0.0), errors)
+    np.testing.assert_array_equal(plain, zero)
+
+
+@pytest.mark.parametrize('value', [-1.0, float('nan'), float('inf')])
+def test_bad_integral_corner(value):
+    with pytest.raises(ValueError, match='integral_per_s'):
+        PhaseLead(integral_per_s=value)

@@ -40,14 +40,15 @@ def unavailable_reason():
 
 
 #: Rows of the per-axis state matrix ``vec`` (shape (len, A)).
-STATE_ROWS = ('low_pass', 'last_force', 'lead_q', 'mf_q', 'drive_x', 'drive_v', 'rest_angle')
+STATE_ROWS = ('low_pass', 'last_force', 'lead_q', 'mf_q', 'drive_x', 'drive_v', 'rest_angle',
+              'mf_s')
 # Scalar state ``sc``: blow in progress, blow peak, z, split, last drive
 # position on the chiseling axis, in cut, rejected samples.
 _SC = 7
 # Rows of the per-axis parameter matrix ``pax``.
 _PAX = ('lp_a', 'lp_b', 'input_limit', 'cmd_limit', 'lead_direct', 'lead_lag', 'lead_a',
         'lead_b', 'mf_direct', 'mf_lag', 'mf_a', 'mf_b', 'inv_c0', 'inv_c1', 'drv_a', 'drv_bv',
-        'drv_cxv', 'drv_bx', 'drv_lo', 'drv_hi', 'drv_limit', 'wall_lo', 'wall_hi')
+        'drv_cxv', 'drv_bx', 'drv_lo', 'drv_hi', 'drv_limit', 'wall_lo', 'wall_hi', 'mf_int')
 P = {name: i for i, name in enumerate(_PAX)}
 # Scalar parameters ``psc``.
 _PSC = ('axis', 'dt', 'dead_band', 'hysteresis', 'width', 'slope', 'offset', 'tolerance',
@@ -171,7 +172,9 @@ def pack(sim):
             pax[P['mf_direct'], idx] = mf.gain_per_s * mf.alpha
             pax[P['mf_lag'], idx] = mf.gain_per_s * (1.0 - mf.alpha)
             pax[P['mf_a'], idx], pax[P['mf_b'], idx] = mf._a, mf._b
+            pax[P['mf_int'], idx] = mf.gain_per_s * mf.integral_per_s
             vec[3, idx] = mf.q
+            vec[7, idx] = mf.s
             pax[P['inv_c0'], idx] = [c[0] for c in group.drive_inverse._coef]
             pax[P['inv_c1'], idx] = [c[1] for c in group.drive_inverse._coef]
     for i, (da, bv, cxv, bx, lo, hi) in enumerate(drive._coef):
@@ -333,10 +336,15 @@ def _cycle(sample, dist, ms, vec, sc, coef, pax, psc, columns, out):
             if has_mf:
                 inverse = pax[12, i] * v_next[i] - pax[13, i] * v_ref[i]
                 unlimited = unlimited + wm * inverse
-                feedback = feedback + wm * (pax[8, i] * e + pax[9, i] * vec[3, i])
-                vec[3, i] = pax[10, i] * vec[3, i] + pax[11, i] * e
+                feedback = feedback + wm * (pax[8, i] * e + pax[9, i] * vec[3, i]
+                                            + pax[23, i] * vec[7, i])
             unlimited = unlimited + feedback
             cmd[i] = min(max(unlimited, -pax[3, i]), pax[3, i])
+            if has_mf:
+                vec[3, i] = pax[10, i] * vec[3, i] + pax[11, i] * e
+                if pax[23, i] != 0.0:  # PhaseLead.advance: anti-windup, the weight
+                    g = 0.0 if abs(unlimited) > pax[3, i] else wm
+                    vec[7, i] = vec[7, i] + g * dt * e
             vec[2, i] = pax[6, i] * vec[2, i] + pax[7, i] * e
     out[o:o + a] = cmd
     out[o + a:o + 2 * a] = x_d

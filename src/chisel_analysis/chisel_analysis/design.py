@@ -179,6 +179,14 @@ class SweepCheck:
                           self.phase_tolerance_deg)
 
 
+def _lead_tf(k, alpha, t, w_i, name):
+    """``k (1 + alpha T s)/(1 + T s)`` (Eq 18), ``+ k w_i / s`` when ``w_i > 0``."""
+    if w_i > 0.0:
+        return control.tf([k * alpha * t, k * (1.0 + w_i * t), k * w_i], [t, 1.0, 0.0],
+                          inputs='e', outputs='u_fb', name=name)
+    return control.tf([k * alpha * t, k], [t, 1.0], inputs='e', outputs='u_fb', name=name)
+
+
 def _blocks(config, axis):
     """Build the blocks of one axis as python-control systems with named signals."""
     p = axis_parameters(config, axis)
@@ -190,6 +198,7 @@ def _blocks(config, axis):
                    p['phase_lead.time_constant_s'])
     k_mf, alpha_mf, t_mf = (p['model_following.gain_per_s'], p['model_following.alpha'],
                             p['model_following.time_constant_s'])
+    w_i = p['model_following.integral_per_s']
     tm_mf = p['model_following.drive_time_constant_s']
     km_mf = p['model_following.drive_gain']
     return axis, {
@@ -215,8 +224,8 @@ def _blocks(config, axis):
         # Eq 18.
         'phase_lead': control.tf([k * alpha * t, k], [t, 1.0],
                                  inputs='e', outputs='u_fb', name='phase_lead'),
-        'mf_lead': control.tf([k_mf * alpha_mf * t_mf, k_mf], [t_mf, 1.0],
-                              inputs='e', outputs='u_fb', name='mf_lead'),
+        # The same form, plus integral action k w_i / s when w_i > 0.
+        'mf_lead': _lead_tf(k_mf, alpha_mf, t_mf, w_i, name='mf_lead'),
         # The drive inverse of the model-following law, with its own T_m, K_m.
         'inverse': control.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
                               [[1.0 / km_mf, tm_mf / km_mf]], inputs=['v_ref', 'a_ref'],
@@ -227,6 +236,7 @@ def _blocks(config, axis):
                    'phase_lead.time_constant_s': t,
                    'model_following.gain_per_s': k_mf, 'model_following.alpha': alpha_mf,
                    'model_following.time_constant_s': t_mf,
+                   'model_following.integral_per_s': w_i,
                    'model_following.drive_time_constant_s': tm_mf,
                    'model_following.drive_gain': km_mf, 'rotation': p['rotation']},
     }
@@ -370,6 +380,10 @@ def sampled_loop(config, controller, axis=None, time_constant_scale=1.0, gain_sc
     k, alpha = p[f'{prefix}.gain_per_s'], p[f'{prefix}.alpha']
     a = np.exp(-dt / p[f'{prefix}.time_constant_s'])
     lead = control.tf([k * alpha, -k * alpha * a + k * (1.0 - alpha) * (1.0 - a)], [1.0, -a], dt)
+    w_i = p.get(f'{prefix}.integral_per_s', 0.0)
+    if w_i > 0.0:
+        # PhaseLead's integral: output k w_i s_k, s_k+1 = s_k + dt e_k.
+        lead = lead + control.tf([k * w_i * dt], [1.0, -1.0], dt)
     delay = control.tf([1.0], [1.0] + [0.0] * int(round(periods)), dt)
     return p_dx * lead * delay
 

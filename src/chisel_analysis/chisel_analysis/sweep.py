@@ -103,10 +103,11 @@ def axis_parameters(config, axis=None):
         'phase_lead.alpha': adm[f'{r}phase_lead.alpha'],
         'phase_lead.time_constant_s': adm[f'{r}phase_lead.time_constant_s'],
         'model_following.gain_per_s': adm[f'{r}model_following.gain_per_s'],
-        # The model-following lead of every group has the translations' alpha and T
-        # (chisel_admittance.parameters).
+        # The model-following lead of every group has the translations' alpha, T and
+        # integral corner (chisel_admittance.parameters).
         'model_following.alpha': adm['model_following.alpha'],
         'model_following.time_constant_s': adm['model_following.time_constant_s'],
+        'model_following.integral_per_s': adm['model_following.integral_per_s'],
         'model_following.drive_time_constant_s':
             adm[f'{r}model_following.drive_time_constant_s'][i],
         'model_following.drive_gain': adm[f'{r}model_following.drive_gain'][i],
@@ -147,7 +148,8 @@ def analytic_velocity_response(config, controller, frequencies_rad_s, axis='y'):
     elif controller == 'model_following':
         k, alpha, t = (p['model_following.gain_per_s'], p['model_following.alpha'],
                        p['model_following.time_constant_s'])
-        c = k * (1.0 + alpha * t * s) / (1.0 + t * s)
+        w_i = p['model_following.integral_per_s']
+        c = k * (1.0 + alpha * t * s) / (1.0 + t * s) + k * w_i / s
         inverse = (p['model_following.drive_time_constant_s'] * s + 1.0) \
             / p['model_following.drive_gain']
         g = (p_dv * inverse + p_dx * c) * p_v / (1.0 + p_dx * c)

@@ -74,6 +74,15 @@ def test_default_scenario_equals_python(default_samples, controller, axes):
     assert reference.split[-1] == (controller != 'model_following')
 
 
+def test_model_following_integral_held_at_the_limit_equals_python(default_samples):
+    # A command limit below the scenario's speeds: the integral's anti-windup path
+    # (PhaseLead.advance with g = 0 on a limited axis) runs in both cores.
+    config = config_for('model_following', 3, {'admittance': {'velocity_limit_m_s': 0.01}})
+    fast, reference = both(config, default_samples)
+    assert_runs_equal(fast, reference)
+    assert np.any(np.abs(reference.command_m_s) == 0.01)
+
+
 @pytest.mark.parametrize('name', ['twist_too_hard.yaml', 'push_through.yaml'])
 @pytest.mark.parametrize('controller', CONTROLLERS)
 def test_wall_scenarios_equal_python(name, controller):

@@ -23,10 +23,13 @@ def design(config):
 
 
 def _params(config, axis='y', lead='phase_lead'):
+    """``T_m, K_m, k, alpha, T`` of ``axis`` and ``lead``, and ``w_i`` of model following."""
     i = 'xyz'.index(axis)
     adm = config['admittance']
+    extra = (adm['model_following.integral_per_s'],) if lead == 'model_following' else ()
     return (config['drive_sim']['time_constant_s'][i], config['drive_sim']['gain'][i],
-            adm[f'{lead}.gain_per_s'], adm[f'{lead}.alpha'], adm[f'{lead}.time_constant_s'])
+            adm[f'{lead}.gain_per_s'], adm[f'{lead}.alpha'], adm[f'{lead}.time_constant_s'],
+            *extra)
 
 
 def _crossover(coefficients_in_u):
@@ -37,13 +40,29 @@ def _crossover(coefficients_in_u):
     return float(np.sqrt(real[0]))
 
 
-def _lead_loop(tm, km, k, alpha, t):
-    """Crossover and phase margin of K_m C / (s (T_m s + 1)) in closed form."""
-    # |K_m C(jw) / (jw (T_m jw + 1))| = 1, squared, with u = w^2:
-    # T_m^2 T^2 u^3 + (T_m^2 + T^2) u^2 + (1 - (K_m k alpha T)^2) u - (K_m k)^2 = 0.
-    wc = _crossover([tm**2 * t**2, tm**2 + t**2, 1.0 - (km * k * alpha * t)**2, -(km * k)**2])
-    phase = -90.0 + np.degrees(-np.arctan(tm * wc) + np.arctan(alpha * t * wc)
-                               - np.arctan(t * wc))
+def _lead_loop(tm, km, k, alpha, t, w_i=0.0):
+    """Crossover and phase margin of K_m C / (s (T_m s + 1)) in closed form.
+
+    ``C = k (1 + alpha T s)/(1 + T s)`` (Eq 18), ``+ k w_i / s`` with ``w_i > 0``
+    (model following's integral action).
+    """
+    if w_i == 0.0:
+        # |K_m C(jw) / (jw (T_m jw + 1))| = 1, squared, with u = w^2:
+        # T_m^2 T^2 u^3 + (T_m^2 + T^2) u^2 + (1 - (K_m k alpha T)^2) u - (K_m k)^2 = 0.
+        wc = _crossover([tm**2 * t**2, tm**2 + t**2, 1.0 - (km * k * alpha * t)**2,
+                         -(km * k)**2])
+        phase = -90.0 + np.degrees(-np.arctan(tm * wc) + np.arctan(alpha * t * wc)
+                                   - np.arctan(t * wc))
+        return wc, phase
+    # L = K_m k N(s) / (s^2 (T_m s + 1)(T s + 1)), N = alpha T s^2 + (1 + w_i T) s + w_i.
+    # |L(jw)| = 1 squared, u = w^2: T_m^2 T^2 u^4 + (T_m^2 + T^2) u^3 + u^2
+    # - (K_m k)^2 (alpha^2 T^2 u^2 + ((1 + w_i T)^2 - 2 alpha T w_i) u + w_i^2) = 0.
+    g2 = (km * k)**2
+    wc = _crossover([tm**2 * t**2, tm**2 + t**2, 1.0 - g2 * alpha**2 * t**2,
+                     -g2 * ((1.0 + w_i * t)**2 - 2.0 * alpha * t * w_i), -g2 * w_i**2])
+    # The phase: arg N(jw) - 180 - atan(T_m w) - atan(T w).
+    n_phase = np.arctan2((1.0 + w_i * t) * wc, w_i - alpha * t * wc**2)
+    phase = np.degrees(n_phase - np.arctan(tm * wc) - np.arctan(t * wc)) - 180.0
     return wc, phase
 
 
@@ -157,27 +176,45 @@ def test_model_following_in_air_is_the_virtual_model(config, design):
     assert abs(ratio - 1.0) > 0.05
 
 
-def _zoh_drive_times_discrete_lead(dt, tm, km, k, alpha, t):
-    """``(z, P_Dx(z) C(z))`` on 200 frequencies up to Nyquist, by hand from Eq 8 and 18."""
+def _zoh_drive_times_discrete_lead(dt, tm, km, k, alpha, t, w_i=0.0):
+    """``(z, P_Dx(z) C(z))`` on 200 frequencies up to Nyquist, by hand from Eq 8 and 18.
+
+    With ``w_i > 0`` the lead has model following's integral, ``k w_i dt / (z - 1)``
+    (the error summed over the periods, each held).
+    """
     w = np.logspace(-1, np.log10(np.pi / dt) - 0.01, 200)
     z = np.exp(1j * w * dt)
     a = np.exp(-dt / tm)
     # x' = x + T(1-a) v + K(dt - T(1-a)) u,  v' = a v + K(1-a) u.
     p_dx = (km * (dt - tm * (1 - a)) + tm * (1 - a) * km * (1 - a) / (z - a)) / (z - 1)
     b = np.exp(-dt / t)
-    return z, p_dx * (k * alpha + k * (1 - alpha) * (1 - b) / (z - b))
+    return z, p_dx * (k * alpha + k * (1 - alpha) * (1 - b) / (z - b) + k * w_i * dt / (z - 1))
+
+
+def _assert_loop_equal(actual, expected, z, dt, rtol, integral):
+    """``actual == expected`` to ``rtol``; with an ``integral``, below 10 rad/s to 1e-3.
+
+    With model following's integral the loop has two poles at ``z = 1`` and its
+    numerator nearly cancels there; the ZOH's ss2tf rounding (about 1e-8 of its
+    coefficients) grows to about 1e-4 of ``L`` at 0.1 rad/s, where ``|L|`` is 10^5
+    and far from any margin.
+    """
+    low = (np.angle(z) / dt < 10.0) & integral
+    np.testing.assert_allclose(actual[~low], expected[~low], rtol=rtol)
+    np.testing.assert_allclose(actual[low], expected[low], rtol=1e-3)
 
 
 @pytest.mark.parametrize('controller', ['two_dof', 'model_following'])
 def test_sampled_loop_is_the_zoh_of_the_drive_times_the_discrete_lead(config, controller):
     dt = config['drive_sim']['control_period_s']
-    tm, km, k, alpha, t = _params(config, lead=FEEDBACK_LAWS[controller])
+    tm, km, *lead = _params(config, lead=FEEDBACK_LAWS[controller])
     loop = sampled_loop(config, controller, time_constant_scale=1.3, gain_scale=0.8,
                         extra_delay_s=2 * dt)
     tm, km = 1.3 * tm, 0.8 * km
-    z, p_dx_lead = _zoh_drive_times_discrete_lead(dt, tm, km, k, alpha, t)
+    z, p_dx_lead = _zoh_drive_times_discrete_lead(dt, tm, km, *lead)
     expected = p_dx_lead * z**-2
-    np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), expected, rtol=1e-8)
+    _assert_loop_equal(np.asarray(loop(z)).reshape(-1), expected, z, dt, rtol=1e-8,
+                       integral=len(lead) == 4)
 
 
 def _assert_margins_and_robustness(config, axis, gain_key):
@@ -250,9 +287,11 @@ def _rotation(config, axis):
             'w_f': model['low_pass.cutoff_rad_s'],
             'lead': (adm['rotation.phase_lead.gain_per_s'], adm['rotation.phase_lead.alpha'],
                      adm['rotation.phase_lead.time_constant_s']),
-            # The model-following lead: rotational gain, the translations' alpha and T.
+            # The model-following lead: rotational gain, the translations' alpha, T
+            # and integral corner.
             'mf_lead': (adm['rotation.model_following.gain_per_s'],
-                        adm['model_following.alpha'], adm['model_following.time_constant_s']),
+                        adm['model_following.alpha'], adm['model_following.time_constant_s'],
+                        adm['model_following.integral_per_s']),
             'tm_mf': adm['rotation.model_following.drive_time_constant_s'][j],
             'km_mf': adm['rotation.model_following.drive_gain'][j]}
 
@@ -271,8 +310,8 @@ def _rotational_velocity_response(r, controller, w):
     ref_rate = 1.0 / (r['J'] * s + r['c'])
     low_pass = r['w_f'] / (s + r['w_f'])
 
-    def lead(k, alpha, t):
-        return k * (1.0 + alpha * t * s) / (1.0 + t * s)
+    def lead(k, alpha, t, w_i=0.0):
+        return k * (1.0 + alpha * t * s) / (1.0 + t * s) + k * w_i / s
 
     if controller == 'conventional':
         return drive * low_pass * ref_rate
@@ -328,13 +367,14 @@ def test_rotational_sampled_loop_is_the_zoh_of_the_rotational_drive(config5_dist
                                                                     controller):
     dt = config5_distinct['drive_sim']['control_period_s']
     r = _rotation(config5_distinct, 'phi_z')
-    k, alpha, t = r['lead' if controller == 'two_dof' else 'mf_lead']
+    lead = r['lead' if controller == 'two_dof' else 'mf_lead']
     loop = sampled_loop(config5_distinct, controller, 'phi_z', time_constant_scale=0.7,
                         gain_scale=1.2, extra_delay_s=dt)
     tm, km = 0.7 * r['tm'], 1.2 * r['km']
-    z, p_dx_lead = _zoh_drive_times_discrete_lead(dt, tm, km, k, alpha, t)
+    z, p_dx_lead = _zoh_drive_times_discrete_lead(dt, tm, km, *lead)
     # ss2tf of the ZOH rounds to about 1e-8 near z = 1 with these numbers.
-    np.testing.assert_allclose(np.asarray(loop(z)).reshape(-1), p_dx_lead / z, rtol=1e-7)
+    _assert_loop_equal(np.asarray(loop(z)).reshape(-1), p_dx_lead / z, z, dt, rtol=1e-7,
+                       integral=len(lead) == 4)
 
 
 @pytest.mark.parametrize('axis', ['phi_y', 'phi_z'])

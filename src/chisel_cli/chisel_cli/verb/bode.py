@@ -48,9 +48,10 @@ def main(args):
           f' T = {p["phase_lead.time_constant_s"]:g} s')
     print(format_margins('P_Dx C (with phase lead)', design.margins))
     print(format_margins('P_Dx k (gain only)', design.margins_gain_only))
-    print(f'model following: C_mf with k = {p["model_following.gain_per_s"]:g} 1/s,'
-          f' alpha = {p["model_following.alpha"]:g},'
-          f' T = {p["model_following.time_constant_s"]:g} s')
+    print(f'model following: C_mf = C + k w_i / s with k = {p["model_following.gain_per_s"]:g}'
+          f' 1/s, alpha = {p["model_following.alpha"]:g},'
+          f' T = {p["model_following.time_constant_s"]:g} s,'
+          f' w_i = {p["model_following.integral_per_s"]:g} 1/s')
     print(format_margins('P_Dx C_mf', design.mf_margins))
     dt = config['drive_sim']['control_period_s']
     print(f'sampled at {1.0 / dt:g} Hz (exact ZOH; worst over T_m x0.7..1.3, K_m x0.8..1.2,'
