@@ -96,6 +96,7 @@
       alpha: 1.46
       time_constant_s: 0.42
       integral_per_s: 2.0          # + k w_i / s: the drive's d and a wrong K_m (design.md)
+      integral_speed_m_s: 0.005    # ... grown only while |v_ref| is below this
       drive_time_constant_s: [0.00493, 0.00491, 0.00576]   # the drive it inverts (Eq 8)
       drive_gain: [1.0, 1.0, 1.0]
     velocity_limit_m_s: 0.76
@@ -106,6 +107,7 @@
         time_constant_s: 0.42
       model_following:
         gain_per_s: 30.0
+        integral_speed_rad_s: 0.1
         drive_time_constant_s: [0.005, 0.005]
         drive_gain: [1.0, 1.0]
       velocity_limit_rad_s: 20.61  # 1181 deg/s

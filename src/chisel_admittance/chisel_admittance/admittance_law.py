@@ -9,7 +9,8 @@
   from the reference velocity at ``t_k`` to the one at ``t_k+1`` (which the
   virtual model computes), plus a phase lead of higher gain with integral
   action (its integral grows with the law's weight and holds on an axis
-  whose command is limited).
+  whose command is limited or whose reference moves faster than
+  ``integral_speed``).
 
 Switching law on a running device must not jump the command (a force display
 moves a heavy mass next to a person). Decision: each law has a weight in
@@ -82,12 +83,20 @@ class AdmittanceLaw:
     model_following : tuple of (PhaseLead, DriveInverse), optional
         ``(C_mf, D^-1)`` of the model-following law; without it that law
         cannot be selected.
+    integral_speed : float
+        ``C_mf``'s integral (if it has one) grows only while the reference
+        moves slower than this on the axis (``|v_ref| <=``, the unit of
+        ``velocity_limit``; default: always): it is for the static offset,
+        not the lag of a moving reference.
     """
 
     def __init__(self, phase_lead, controller='two_dof', velocity_limit=0.76,
-                 switch_ramp_s=0.05, model_following=None):
+                 switch_ramp_s=0.05, model_following=None, integral_speed=math.inf):
         if not velocity_limit > 0.0:
             raise ValueError(f'velocity_limit must be > 0, got {velocity_limit}')
+        if not integral_speed >= 0.0:
+            raise ValueError(f'integral_speed must be >= 0, got {integral_speed}')
+        self.integral_speed = float(integral_speed)
         if not switch_ramp_s >= 0.0:
             raise ValueError(f'switch_ramp_s must be >= 0, got {switch_ramp_s}')
         self.phase_lead = phase_lead
@@ -218,9 +227,12 @@ class AdmittanceLaw:
         velocity = [min(max(u, -limit), limit) for u in unlimited]
         limited = [abs(u) > limit for u in unlimited]
         if mf:
-            # The integral (if any) grows with the law's weight and holds where
-            # the command was limited (anti-windup).
-            self.mf_lead.advance(error, [0.0 if x else wm for x in limited])
+            # The integral (if any) grows with the law's weight; it holds where
+            # the command was limited (anti-windup) or the reference moves
+            # faster than integral_speed (docs/design.md, "Integral action").
+            speed = self.integral_speed
+            self.mf_lead.advance(error, [0.0 if x or abs(v) > speed else wm
+                                         for x, v in zip(limited, v_ref)])
         self.phase_lead.advance(error)
         self._ramp_weights()
         return velocity, unlimited, feedback, error, limited

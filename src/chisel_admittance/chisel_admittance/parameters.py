@@ -56,6 +56,9 @@ ADMITTANCE_PARAMETERS = (
     ParamSpec('model_following.integral_per_s', 2.0,
               'Model following: integral action C_mf += k w_i / s, the corner w_i [1/s]'
               ' (0: none; every group, docs/design.md).', min=0.0, max=100.0),
+    ParamSpec('model_following.integral_speed_m_s', 0.005,
+              'Model following: the integral grows only while the reference moves slower'
+              ' than this [m/s] (the static offset, not a moving lag).', min=0.0, max=1.0),
     *_drive_model('', 'Model following', (0.00493, 0.00491, 0.00576), 'x, y, z'),
     ParamSpec('velocity_limit_m_s', 0.76, 'Command limit [m/s] (device maximum 0.76).',
               min=0.0, min_exclusive=True, max=0.76),
@@ -66,6 +69,9 @@ ADMITTANCE_PARAMETERS = (
     ParamSpec('rotation.model_following.gain_per_s', 30.0,
               'Rotations, model following: phase lead gain k [1/s].',
               min=0.0, min_exclusive=True, max=1000.0),
+    ParamSpec('rotation.model_following.integral_speed_rad_s', 0.1,
+              'Rotations, model following: the integral grows only while the reference'
+              ' turns slower than this [rad/s].', min=0.0, max=20.62),
     *_drive_model('rotation.', 'Rotations, model following', (0.005, 0.005), 'phi_y, phi_z'),
     ParamSpec('rotation.velocity_limit_rad_s', 20.61,
               'Rotations: command limit [rad/s] (device maximum 1181 deg/s).',
@@ -92,16 +98,17 @@ def make_admittance_law(params):
     :class:`StackedLaw` of that and the rotations' law.
     """
     try:
-        law = _law(params, '', 'velocity_limit_m_s', 3)
+        law = _law(params, '', 'velocity_limit_m_s', 'model_following.integral_speed_m_s', 3)
         if params['axes'] == 3:
             return law
-        rotation = _law(params, 'rotation.', 'rotation.velocity_limit_rad_s', 2)
+        rotation = _law(params, 'rotation.', 'rotation.velocity_limit_rad_s',
+                        'rotation.model_following.integral_speed_rad_s', 2)
         return StackedLaw((law, rotation))
     except ValueError as exc:
         raise ParameterError(f'admittance: {exc}') from None
 
 
-def _law(params, prefix, limit, num_axes):
+def _law(params, prefix, limit, speed, num_axes):
     # The model-following lead of every group has the form of Eq 18 with the
     # translations' alpha, T and integral corner; its gain is per group.
     dt = params['control_period_s']
@@ -115,4 +122,4 @@ def _law(params, prefix, limit, num_axes):
     inverse = DriveInverse(params[f'{prefix}model_following.drive_time_constant_s'],
                            params[f'{prefix}model_following.drive_gain'], dt, num_axes)
     return AdmittanceLaw(lead, params['controller'], params[limit], params['switch_ramp_s'],
-                         model_following=(mf_lead, inverse))
+                         model_following=(mf_lead, inverse), integral_speed=params[speed])

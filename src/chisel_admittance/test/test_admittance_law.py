@@ -9,11 +9,12 @@ DT = 0.001
 T_M = (0.00493, 0.00491, 0.00576)
 
 
-def law(controller='two_dof', ramp=0.05, model_following=False, integral_per_s=0.0):
+def law(controller='two_dof', ramp=0.05, model_following=False, integral_per_s=0.0,
+        integral_speed=float('inf')):
     mf = (PhaseLead(30.0, 1.46, 0.42, DT, integral_per_s=integral_per_s),
           DriveInverse(T_M, 1.0, DT)) if model_following else None
     return AdmittanceLaw(PhaseLead(3.0, 1.46, 0.42, DT), controller, 0.76, ramp,
-                         model_following=mf)
+                         model_following=mf, integral_speed=integral_speed)
 
 
 def test_two_dof_is_feedforward_plus_phase_lead_of_the_error():
@@ -193,3 +194,18 @@ def test_model_following_integral_holds_where_limited_and_grows_with_the_weight(
     np.testing.assert_array_equal(c.mf_lead.integral_state, a.mf_lead.integral_state)
     a.restart([0.0, 1e-3, 0.0])
     np.testing.assert_array_equal(a.mf_lead.integral_state, [0.0, 0.0, 0.0])
+
+
+def test_model_following_integral_holds_while_the_reference_moves():
+    # Conditional integration: the integral is for the static offset; while the
+    # reference moves faster than integral_speed the lag is the lead's alone.
+    zero = [0.0] * 3
+    a = law('model_following', model_following=True, integral_per_s=2.0, integral_speed=0.005)
+    moving = [0.004, 0.006, -0.006]     # x below the speed, y and z above it
+    a.step([1e-3] * 3, zero, zero, zero, moving, moving)
+    np.testing.assert_allclose(a.mf_lead.integral_state, [DT * 1e-3, 0.0, 0.0], rtol=1e-12)
+    a.step([1e-3] * 3, zero, zero, zero, zero, zero)
+    np.testing.assert_allclose(a.mf_lead.integral_state, [2 * DT * 1e-3, DT * 1e-3, DT * 1e-3],
+                               rtol=1e-12)
+    with pytest.raises(ValueError, match='integral_speed'):
+        law(model_following=True, integral_speed=-1.0)

@@ -48,7 +48,8 @@ _SC = 7
 # Rows of the per-axis parameter matrix ``pax``.
 _PAX = ('lp_a', 'lp_b', 'input_limit', 'cmd_limit', 'lead_direct', 'lead_lag', 'lead_a',
         'lead_b', 'mf_direct', 'mf_lag', 'mf_a', 'mf_b', 'inv_c0', 'inv_c1', 'drv_a', 'drv_bv',
-        'drv_cxv', 'drv_bx', 'drv_lo', 'drv_hi', 'drv_limit', 'wall_lo', 'wall_hi', 'mf_int')
+        'drv_cxv', 'drv_bx', 'drv_lo', 'drv_hi', 'drv_limit', 'wall_lo', 'wall_hi', 'mf_int',
+        'mf_speed')
 P = {name: i for i, name in enumerate(_PAX)}
 # Scalar parameters ``psc``.
 _PSC = ('axis', 'dt', 'dead_band', 'hysteresis', 'width', 'slope', 'offset', 'tolerance',
@@ -173,6 +174,7 @@ def pack(sim):
             pax[P['mf_lag'], idx] = mf.gain_per_s * (1.0 - mf.alpha)
             pax[P['mf_a'], idx], pax[P['mf_b'], idx] = mf._a, mf._b
             pax[P['mf_int'], idx] = mf.gain_per_s * mf.integral_per_s
+            pax[P['mf_speed'], idx] = group.integral_speed
             vec[3, idx] = mf.q
             vec[7, idx] = mf.s
             pax[P['inv_c0'], idx] = [c[0] for c in group.drive_inverse._coef]
@@ -343,7 +345,8 @@ def _cycle(sample, dist, ms, vec, sc, coef, pax, psc, columns, out):
             if has_mf:
                 vec[3, i] = pax[10, i] * vec[3, i] + pax[11, i] * e
                 if pax[23, i] != 0.0:  # PhaseLead.advance: anti-windup, the weight
-                    g = 0.0 if abs(unlimited) > pax[3, i] else wm
+                    hold = abs(unlimited) > pax[3, i] or abs(v_ref[i]) > pax[24, i]
+                    g = 0.0 if hold else wm
                     vec[7, i] = vec[7, i] + g * dt * e
             vec[2, i] = pax[6, i] * vec[2, i] + pax[7, i] * e
     out[o:o + a] = cmd
