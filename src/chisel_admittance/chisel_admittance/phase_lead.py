@@ -8,9 +8,10 @@ The output at ``t_k`` is ``k alpha e_k + k (1 - alpha) q_k`` (docs/design.md,
 Beyond the paper, the model-following law's lead has integral action
 (docs/design.md, *The model-following controller*, "Integral action"):
 ``C(s) = k (1 + alpha T s) / (1 + T s) + k w_i / s``, output ``... + k w_i s_k``
-with ``s_k+1 = s_k + g dt e_k``; ``g`` is 0 on an axis whose command was
-limited (anti-windup) and the law's weight otherwise. ``w_i = 0`` (the default,
-the paper's lead) is Eq 18 exactly.
+with ``s_k+1 = s_k + g dt e_k``; the law sets ``g``: 0 on an axis whose
+command was limited (anti-windup) or whose reference moves (conditional
+integration), the law's weight otherwise. ``w_i = 0`` (the default, the
+paper's lead) is Eq 18 exactly.
 """
 
 import numpy as np
@@ -85,7 +86,8 @@ class PhaseLead:
         """Advance the states one period with ``error`` held.
 
         ``integrate`` is the integral's ``g`` per channel (default 1): 0 holds
-        the integral (a limited command), the law's weight otherwise.
+        the integral (a limited command, a moving reference), the law's
+        weight otherwise.
         """
         e = error if isinstance(error, list) else as_floats(error, self._n)
         a, b = self._a, self._b
