@@ -19,6 +19,7 @@ Python signal handlers that end the loop; shutdown takes at most 0.1 s. Set
 """
 
 import ctypes
+import faulthandler
 import gc
 import os
 import signal
@@ -70,6 +71,12 @@ REALTIME_SWITCH_INTERVAL_S = 1e-4
 #: to reach the subscribers before the writers are destroyed, which drops
 #: unacknowledged samples (docs/design.md, "Managed nodes").
 MANAGED_LINGER_S = 0.1
+#: If the teardown after the spin (our nodes' close, then rclpy's executor
+#: shutdown, destroy_node and shutdown) takes longer than this, every thread's
+#: Python stack is written to stderr (faulthandler; the process goes on). It is
+#: below the supervisor's 5 s before SIGKILL, so a process that hangs in its
+#: teardown leaves in its log where it hung (docs/design.md, *Faults and restarts*).
+TEARDOWN_DUMP_S = 4.0
 
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 
@@ -321,6 +328,7 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        faulthandler.dump_traceback_later(TEARDOWN_DUMP_S, exit=False)
         if nodes:
             nodes[0].get_logger().info(f'cpu time {time.process_time():.3f} s')
             if loop.cpu_account is not None:
@@ -341,6 +349,7 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
             for node in nodes:
                 node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
         fatal = [n.fatal for n in nodes if getattr(n, 'fatal', None)]
         if fatal:
             # A node found at run time that it cannot go on: its one-line

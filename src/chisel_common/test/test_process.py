@@ -10,3 +10,49 @@ def test_realtime_scheduling_off_says_so():
 def test_realtime_scheduling_rejects_a_bad_environment(monkeypatch):
     monkeypatch.setenv('CHISEL_RT_PRIORITY', 'high')
     assert 'must be an integer' in realtime_scheduling()
+
+
+# A node whose teardown outlasts TEARDOWN_DUMP_S, run in its own process: its
+# close() sleeps past the (shortened) bound.
+_SLOW_TEARDOWN = '''
+import sys, time
+import rclpy.node
+from chisel_common import process
+
+process.TEARDOWN_DUMP_S = 0.3
+
+
+class SlowClose(rclpy.node.Node):
+    done = True
+
+    def __init__(self, process_context):
+        super().__init__('slow_close')
+
+    def close(self):
+        time.sleep(float(sys.argv[1]))
+
+
+sys.exit(process.run_nodes([SlowClose], args=[], realtime=False))
+'''
+
+
+def _run_slow_teardown(sleep_s):
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID='87')
+    return subprocess.run([sys.executable, '-c', _SLOW_TEARDOWN, str(sleep_s)], env=env,
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_a_hung_teardown_leaves_every_threads_stack_in_the_log():
+    # docs/design.md, "Faults and restarts": past TEARDOWN_DUMP_S the process writes
+    # where it is (here: in the node's close) and goes on to exit normally.
+    slow = _run_slow_teardown(1.0)
+    assert slow.returncode == 0, slow.stderr
+    assert 'Timeout (0:00:00.300000)!' in slow.stderr, slow.stderr
+    assert 'in close' in slow.stderr
+    # A teardown within the bound writes nothing of the kind.
+    quick = _run_slow_teardown(0.0)
+    assert quick.returncode == 0, quick.stderr
+    assert 'Timeout' not in quick.stderr, quick.stderr
