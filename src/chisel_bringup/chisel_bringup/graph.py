@@ -282,22 +282,23 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     }
     ends = format_endpoints(graph_endpoints(recorder=True, lockstep=lockstep,
                                             drive_reads_wrench=reads_force(config['drive_sim'])))
+    # Between processes, matching the other processes' readers and writers can
+    # trail their discovery by more than 0.5 s on a loaded machine; a sample sent
+    # to a reader not yet matched is lost (lock-step: the ring stalls; realtime:
+    # a short run's bag can lack a topic). In one container they match at once.
+    one_process = shape == 'container' and netns is None
     if lockstep:
         # /clock wakes five sim-time nodes; publishing it every 10th step (the
         # sensor looking 20 samples ahead) makes the ring ~25 % faster, and no
         # computation reads the clock (every value is keyed by its stamp).
-        # Between processes, matching the other processes' readers and writers
-        # can trail their discovery by more than the default 0.5 s on a loaded
-        # machine; a sample sent to a reader not yet matched is lost and the
-        # ring stalls. In one container the endpoints match at once.
-        one_process = shape == 'container' and netns is None
         params['drive_sim'].update(max_steps=n, start_barrier=ends,
                                    clock_every_steps=LOCKSTEP_CLOCK_EVERY,
                                    settle_s=0.5 if one_process else 2.0)
         params['force_sensor'].update(lookahead_samples=2 * LOCKSTEP_CLOCK_EVERY,
                                       start_barrier=ends)
     else:
-        params['force_sensor'].update(start_barrier=ends, start_delay_s=0.5)
+        params['force_sensor'].update(start_barrier=ends,
+                                      start_delay_s=0.5 if one_process else 2.0)
     if live_port is not None:
         params['foxglove_bridge'] = dict(common, port=int(live_port))
     if axes is not None:
