@@ -89,13 +89,17 @@ def test_processes_floor_has_one_process_per_node_and_the_graphs_endpoints(
     # 6 s at 1 kHz: every sample went through the chain, over DDS between processes.
     samples = run.reports['force_sensor']['samples']
     assert samples == 6000
-    # No sample lost while the sensor kept its deadlines. A machine that stalls the
-    # sensor's process makes it catch up in bursts (late ticks); a burst longer than
-    # the model's 20-deep history loses its oldest samples, as the contract allows
-    # (docs/graph.md, "realtime"), but never more than the late ticks.
+    # No sample lost while the sensor kept its deadlines and the model's process ran.
+    # A machine that stalls the sensor's process makes it catch up in bursts (late
+    # ticks); one that stalls the model's process for more than 20 ms lets the
+    # newer samples overwrite the oldest of its 20-deep history (stalled_ms: the
+    # wall time of its gaps over 20 ms). Both lose samples as the contract allows
+    # (docs/graph.md, "realtime"), never more than the late ticks and the stalled
+    # milliseconds (a 1 ms period); on a quiet machine both are 0 and so is the loss.
     lost = samples - run.reports['virtual_model']['cycles']
     late = run.reports['force_sensor']['late_ticks']
-    assert lost == 0 if late < 0.01 * samples else 0 <= lost <= late, (lost, late)
+    stalled = run.reports['virtual_model']['stalled_ms']
+    assert 0 <= lost <= late + stalled, (lost, late, stalled)
     commands = run.reports['admittance']['commands']
     received = run.reports['drive_sim']['commands']
     assert received <= commands <= samples

@@ -15,6 +15,7 @@ late ticks and (drive) latency percentiles; ``chisel bench`` reads them.
 """
 
 import json
+import time
 
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
@@ -103,8 +104,20 @@ class FloorModel(_FloorNode):
         context.subscribe(self, JointState, topics.JOINT_STATES, lambda data: None,
                           qos_profile('realtime', subscription=True), raw=True)
         self.stats['cycles'] = 0
+        # Wall time [ms] this process spent in gaps of more than _STALL_S between
+        # two wrenches: samples published meanwhile beyond the subscription's 20
+        # are overwritten (docs/graph.md, "realtime"), so this bounds the loss a
+        # stall of this process causes.
+        self.stats['stalled_ms'] = 0.0
+        self._last_arrival = None
+
+    _STALL_S = 0.02
 
     def _on_wrench(self, data):
+        now = time.monotonic()
+        if self._last_arrival is not None and now - self._last_arrival > self._STALL_S:
+            self.stats['stalled_ms'] += (now - self._last_arrival) * 1e3
+        self._last_arrival = now
         t_ns = stamp_ns(data)
         reference, feedforward, tissue = self._pubs
         reference.publish(_LAYOUTS.reference.encode(t_ns, _ZERO6, _ZERO6, _ZERO6))
