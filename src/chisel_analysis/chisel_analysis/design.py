@@ -222,8 +222,7 @@ def _blocks(config, axis):
                                   np.eye(2), np.zeros((2, 1)),
                                   inputs='F_v', outputs=['x_ff', 'v_ff'], name='feedforward'),
         # Eq 18.
-        'phase_lead': control.tf([k * alpha * t, k], [t, 1.0],
-                                 inputs='e', outputs='u_fb', name='phase_lead'),
+        'phase_lead': _lead_tf(k, alpha, t, 0.0, name='phase_lead'),
         # The same form, plus integral action k w_i / s when w_i > 0.
         'mf_lead': _lead_tf(k_mf, alpha_mf, t_mf, w_i, name='mf_lead'),
         # The drive inverse of the model-following law, with its own T_m, K_m.
