@@ -13,8 +13,9 @@
     friction.coulomb_m_s: [0.0005, 0.0005, 0.0006]
     friction.smoothing_m_s: 0.001
     friction.viscous: [0.005, 0.005, 0.005]
-    # Lead 10 mm; a ripple of 0.5 mm/s at the screw's period.
-    friction.ripple_m_s: [0.0005, 0.0005, 0.0005]
+    # Lead 10 mm; the Coulomb level varies by +-0.2 mm/s (+-40 %) along it, as a
+    # ball screw's preload drag does.
+    friction.ripple_m_s: [0.0002, 0.0002, 0.0002]
     friction.ripple_period_m: [0.01, 0.01, 0.01]
     # A velocity loop of finite stiffness yields under the operator's force.
     servo_compliance_m_s_per_n: [2.0e-5, 2.0e-5, 2.0e-5]

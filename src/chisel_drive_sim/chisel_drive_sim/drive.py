@@ -269,11 +269,12 @@ class Drive:
         # would be an artefact of the hold (the continuous drive is stable).
         for i, (alpha, beta, k_m, fr) in enumerate(zip(a.tolist(), one_minus_a.tolist(),
                                                        self._gain, self._friction)):
-            coulomb, smoothing, viscous = fr[:3]
-            if beta * k_m * (viscous + coulomb / smoothing) >= 1.0 + alpha:
+            coulomb, smoothing, viscous, ripple = fr[:4]
+            slope = viscous + (coulomb + ripple) / smoothing   # the largest along the lead
+            if beta * k_m * slope >= 1.0 + alpha:
                 raise ValueError(
-                    f'friction on axis {i}: viscous + coulomb / coulomb_smoothing_m_s ='
-                    f' {viscous + coulomb / smoothing:g} makes the sampled drive unstable'
+                    f'friction on axis {i}: viscous + (coulomb + ripple) /'
+                    f' coulomb_smoothing_m_s = {slope:g} makes the sampled drive unstable'
                     f' (must be < {(1.0 + alpha) / (beta * k_m):g} at this T_m, K_m, dt)')
         # Times of the real path are seconds since the last reset; instants
         # closer than this are one (a delay of whole periods lands on a sample).

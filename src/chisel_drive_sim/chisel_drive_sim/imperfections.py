@@ -43,7 +43,9 @@ class DriveImperfections:
     viscous : float or array_like
         Viscous friction, the fraction of the velocity fed back: ``d = -viscous v``.
     ripple_m_s, ripple_period_m : float or array_like
-        Screw ripple ``d = ripple sin(2 pi x / ripple_period)`` [m/s], [m] (> 0).
+        Screw ripple [m/s], [m] (> 0): the Coulomb level varies along the lead,
+        ``coulomb + ripple sin(2 pi x / ripple_period)``, as a ball screw's
+        preload drag does; ``ripple <= coulomb``, since friction cannot push.
     compliance_m_s_per_n : float or array_like
         Finite servo stiffness: the operator's force ``F`` adds ``d = c F``
         [(m/s)/N; a rotation's (rad/s)/(N m)].
@@ -86,6 +88,11 @@ class DriveImperfections:
             if np.any(values < 0.0):
                 raise ValueError(f'{f.name} must be >= 0, got {getattr(self, f.name)!r}')
             out[f.name] = values.tolist()
+        if any(r > c for r, c in zip(out['ripple_m_s'], out['coulomb_m_s'])):
+            raise ValueError(f'ripple_m_s (friction.ripple_m_s) must be <= coulomb_m_s'
+                             f' (friction.coulomb_m_s) on every axis: the Coulomb level varies'
+                             f' by it, and friction cannot push; got {self.ripple_m_s!r}'
+                             f' against {self.coulomb_m_s!r}')
         return out
 
     def is_ideal(self):
@@ -139,18 +146,20 @@ def disturbance(x, v, force, coulomb, smoothing, viscous, ripple, ripple_period,
                 compliance):
     """Return the drive's own part of ``d`` (Eq 1) at ``x``, ``v`` [m/s].
 
-    ``d = -coulomb tanh(v / smoothing) - viscous v
-    + ripple sin(2 pi x / ripple_period) + compliance F``: friction opposes
-    the motion, the screw's ripple repeats with its lead, and the operator's
-    force ``F`` pushes the velocity-controlled carriage along it.
+    ``d = -(coulomb + ripple sin(2 pi x / ripple_period)) tanh(v / smoothing)
+    - viscous v + compliance F``: friction opposes the motion, its level
+    varies along the screw's lead, and the operator's force ``F`` pushes the
+    velocity-controlled carriage along it. At rest (``v = 0``) only ``c F``
+    remains.
     """
     d = compliance * force
     if coulomb:
-        d -= coulomb * math.tanh(v / smoothing)
+        level = coulomb
+        if ripple:
+            level += ripple * math.sin(2.0 * math.pi * x / ripple_period)
+        d -= level * math.tanh(v / smoothing)
     if viscous:
         d -= viscous * v
-    if ripple:
-        d += ripple * math.sin(2.0 * math.pi * x / ripple_period)
     return d
 
 

@@ -58,8 +58,9 @@ DRIVE_PARAMETERS = (
               'Viscous friction per axis, the fraction of the velocity fed back,'
               ' d = -this v (dimensionless).', min=0.0, max=1.0, read_only=True),
     ParamSpec('friction.ripple_m_s', (0.0, 0.0, 0.0),
-              'Ball-screw ripple amplitude per axis, d = this sin(2 pi x /'
-              ' friction.ripple_period_m) [m/s].', min=0.0, max=0.76, read_only=True),
+              'Ball-screw ripple per axis: the Coulomb level varies by this along the lead,'
+              ' friction.coulomb_m_s + this sin(2 pi x / friction.ripple_period_m); at most'
+              ' friction.coulomb_m_s [m/s].', min=0.0, max=0.76, read_only=True),
     ParamSpec('friction.ripple_period_m', (0.005, 0.005, 0.005),
               'Period of the screw ripple per axis (the lead) [m].', min=0.0,
               min_exclusive=True, max=0.29, read_only=True),

@@ -140,18 +140,36 @@ def test_viscous_friction_gives_k_u_over_one_plus_k_b():
 
 
 @pytest.mark.parametrize('x0', [0.00125, -0.0031, 0.0007])
-def test_screw_ripple_is_a_sin_of_the_position(x0):
-    amplitude, period = 0.004, 0.005
-    drive = make(ripple_m_s=amplitude, ripple_period_m=period)
-    drive.position = [x0] * 3
-    drive.step([0.0] * 3)
-    # From rest, d held one period: v = K d (1 - exp(-dt/T)), x = x0 + K d (dt - T (1 - exp)).
-    d = amplitude * math.sin(2 * math.pi * x0 / period)
-    g = -np.expm1(-DT / T_M)
-    np.testing.assert_allclose(drive.velocity, d * g, rtol=1e-12)
-    np.testing.assert_allclose(drive.position - x0, d * (DT - T_M * g), rtol=1e-9)
-    if x0 == 0.00125:  # a quarter lead: the full amplitude
-        assert d == pytest.approx(amplitude, rel=1e-15)
+@pytest.mark.parametrize('v0', [0.2, -0.15])
+def test_screw_ripple_varies_the_coulomb_level_along_the_lead(x0, v0):
+    coulomb, amplitude, period, smoothing, u = 0.005, 0.004, 0.005, 5e-3, 0.1
+    drive = make(coulomb_m_s=coulomb, ripple_m_s=amplitude, ripple_period_m=period,
+                 coulomb_smoothing_m_s=smoothing)
+    drive.position, drive.velocity = [x0] * 3, [v0] * 3
+    drive.step([u] * 3)
+    # d = -(C + A sin(2 pi x0 / p)) tanh(v0 / v_s), held one period from (x0, v0):
+    # v = K w + (v0 - K w) e, x = x0 + K w dt + (v0 - K w) T (1 - e), w = u + d, K = 1.
+    d = -(coulomb + amplitude * math.sin(2 * math.pi * x0 / period)) * math.tanh(v0 / smoothing)
+    w, e = u + d, np.exp(-DT / T_M)
+    np.testing.assert_allclose(drive.velocity, w + (v0 - w) * e, rtol=1e-12)
+    np.testing.assert_allclose(drive.position, x0 + w * DT + (v0 - w) * T_M * (1 - e),
+                               rtol=1e-12)
+    if x0 == 0.00125:  # a quarter lead: the level is C + A
+        assert math.sin(2 * math.pi * x0 / period) == pytest.approx(1.0, rel=1e-15)
+
+
+def test_screw_ripple_does_not_move_a_drive_at_rest():
+    # Friction, however it varies along the lead, cannot push a carriage at rest.
+    drive = make(coulomb_m_s=0.004, ripple_m_s=0.004, ripple_period_m=0.005)
+    drive.position = [0.00125, -0.0031, 0.0007]
+    run(drive, [[0.0] * 3] * 20)
+    assert drive.velocity.tolist() == [0.0, 0.0, 0.0]
+    assert drive.position.tolist() == [0.00125, -0.0031, 0.0007]
+
+
+def test_a_ripple_above_the_coulomb_level_is_refused_naming_both():
+    with pytest.raises(ValueError, match=r'ripple_m_s .* must be <= coulomb_m_s'):
+        make(coulomb_m_s=(0.001, 0.001, 0.001), ripple_m_s=(0.0, 0.002, 0.0))
 
 
 def test_servo_compliance_offsets_the_velocity_by_c_f():
@@ -243,6 +261,11 @@ def test_negative_resolutions_and_frictions_are_rejected():
                         ('acceleration_limit_m_s2', (-1.0, 0.0, 0.0))]:
         with pytest.raises(ParameterError, match=f"parameter '{name}'"):
             params(**{name: value})
+
+
+def test_make_drive_refuses_a_ripple_above_the_coulomb_level_naming_the_parameter():
+    with pytest.raises(ParameterError, match=r'friction\.ripple_m_s.*friction\.coulomb_m_s'):
+        make_drive(params(**{'friction.ripple_m_s': (0.001, 0.0, 0.0)}))
 
 
 def test_make_drive_hands_every_imperfection_to_the_drive_axis_by_axis():

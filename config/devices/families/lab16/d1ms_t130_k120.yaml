@@ -9,7 +9,7 @@
     friction.coulomb_m_s: [0.0005, 0.0005, 0.0006]
     friction.smoothing_m_s: 0.001
     friction.viscous: [0.005, 0.005, 0.005]
-    friction.ripple_m_s: [0.0005, 0.0005, 0.0005]
+    friction.ripple_m_s: [0.0002, 0.0002, 0.0002]
     friction.ripple_period_m: [0.01, 0.01, 0.01]
     servo_compliance_m_s_per_n: [2.0e-5, 2.0e-5, 2.0e-5]
     encoder.resolution_m: 7.63e-8
