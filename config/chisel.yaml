@@ -61,6 +61,8 @@
     situation:                     # Eq 14 (docs/design.md, "Contact without chatter")
       exit_lookahead_s: 0.02       # tau: a drive moving out is judged at x_d + tau v_d; 0: as printed
       model_contact: true          # the reference is also in contact while itself in the tissue; false: as printed
+      entry_sync: true             # conventional's model enters contact where the drive will rest; false: as printed
+      entry_sync_lag_s: 0.0054     # that rest: x_d + this v_d (T_m of y and half a period)
     workspace:                     # walls 5 mm before the drive's hard stops (docs/design.md)
       walls: true
       min_m: [-0.14, -0.14, -0.14]

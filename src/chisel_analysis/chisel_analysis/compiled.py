@@ -43,8 +43,8 @@ def unavailable_reason():
 STATE_ROWS = ('low_pass', 'last_force', 'lead_q', 'mf_q', 'drive_x', 'drive_v', 'rest_angle',
               'mf_s')
 # Scalar state ``sc``: blow in progress, blow peak, z, split, last drive
-# position on the chiseling axis, in cut, rejected samples.
-_SC = 7
+# position on the chiseling axis, in cut, rejected samples, last cycle in contact.
+_SC = 8
 # Rows of the per-axis parameter matrix ``pax``.
 _PAX = ('lp_a', 'lp_b', 'input_limit', 'cmd_limit', 'lead_direct', 'lead_lag', 'lead_a',
         'lead_b', 'mf_direct', 'mf_lag', 'mf_a', 'mf_b', 'inv_c0', 'inv_c1', 'drv_a', 'drv_bv',
@@ -54,7 +54,7 @@ P = {name: i for i, name in enumerate(_PAX)}
 # Scalar parameters ``psc``.
 _PSC = ('axis', 'dt', 'dead_band', 'hysteresis', 'width', 'slope', 'offset', 'tolerance',
         'lookahead', 'torque_limit', 'w2', 'wc', 'wm', 'has_mf', 'num_translations',
-        'model_contact')
+        'model_contact', 'entry_sync', 'entry_lag')
 S = {name: i for i, name in enumerate(_PSC)}
 
 
@@ -97,9 +97,9 @@ class Packed:
         then rotations.
     vec : numpy.ndarray, shape (len(STATE_ROWS), A)
         Per-axis states, rows as :data:`STATE_ROWS`.
-    sc : numpy.ndarray, shape (7,)
+    sc : numpy.ndarray, shape (8,)
         Scalar states: in blow, blow peak, z, split, last drive position on
-        the chiseling axis, in cut, rejected samples.
+        the chiseling axis, in cut, rejected samples, last cycle in contact.
     coef : numpy.ndarray, shape (3, A, 3, 6)
         Per model, axis and situation (air, contact, wall): ``p00 p01 g0 p10 p11 g1``.
     pax, psc : numpy.ndarray
@@ -190,7 +190,7 @@ def pack(sim):
     p.sc[:] = (float(blow.in_blow), blow.peak_n, obj.position_m, float(obj.split),
                model._last_drive_position_m,
                float(model.rotation.in_cut) if model.rotation is not None else 0.0,
-               float(model.rejected_samples))
+               float(model.rejected_samples), float(model._was_in_contact))
     psc = p.psc
     psc[S['axis']], psc[S['dt']] = model.chiseling_axis, model.dt_s
     psc[S['dead_band']], psc[S['hysteresis']] = blow.dead_band_n, blow.hysteresis_n
@@ -198,6 +198,8 @@ def pack(sim):
     psc[S['offset']], psc[S['tolerance']] = obj.advance_offset_m, obj.contact_tolerance_m
     psc[S['lookahead']] = obj.exit_lookahead_s
     psc[S['model_contact']] = float(obj.model_contact)
+    psc[S['entry_sync']] = float(model.entry_sync_lag_s is not None)
+    psc[S['entry_lag']] = model.entry_sync_lag_s or 0.0
     psc[S['torque_limit']] = model.rotation.torque_limit_nm if model.rotation else 0.0
     psc[S['w2']], psc[S['wc']], psc[S['wm']] = laws[0].weights
     psc[S['has_mf']] = float(all(g.mf_lead is not None for g in laws))
@@ -270,6 +272,10 @@ def _cycle(sample, dist, ms, vec, sc, coef, pax, psc, columns, out):
     stop = x_d[ax] + psc[8] * min(v_ax, 0.0)
     contact = (sc[3] == 0.0 and vec[0, ax] > 0.0 and sc[2] <= stop and x_d[ax] <= width
                and 0.0 <= sc[2] <= width)
+    # ChiselingModel's entry re-sync of the proper feed-forward model.
+    if contact and sc[7] == 0.0 and psc[16] != 0.0:
+        ms[2, ax] = x_d[ax] + psc[17] * v_ax
+    sc[7] = 1.0 if contact else 0.0
     # The outputs at t_k.
     f_v = vec[0].copy()
     limit = psc[9]

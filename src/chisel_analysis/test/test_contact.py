@@ -21,6 +21,7 @@ from chisel_force_sensor.scenario import Scenario
 
 from conftest import CONFIG, SCENARIO
 
+BALLSCREW = CONFIG.parents[0] / 'devices' / 'ballscrew.yaml'
 DT = 0.001
 HOLD = (4.3, 4.6)      # [s]: the 0.2 N hold, 100 ms after it began, up to the first blow
 Y = 1
@@ -33,20 +34,24 @@ def wrench():
 
 
 def _run(wrench, controller, *, axes=3, delay=(0, 0), lookahead_s=None, model_contact=None,
-         until_s=None):
+         until_s=None, device=None, entry_sync=None):
     """Simulate; return the analysed run and the drive's own positions [m].
 
-    ``delay`` is ``(measurement, command)`` in periods.
+    ``delay`` is ``(measurement, command)`` in periods; a ``device`` file brings its own.
     """
     overrides = {'admittance': {'controller': controller},
                  'drive_sim': {'delay.measurement_s': delay[0] * DT,
                                'delay.command_s': delay[1] * DT}}
+    if device is not None:
+        del overrides['drive_sim']
+    if entry_sync is not None:
+        overrides['virtual_model'] = {'situation.entry_sync': entry_sync}
     if lookahead_s is not None:   # the printed Eq 14 (0) or another lookahead, Eq 14 alone
-        overrides['virtual_model'] = {'situation.exit_lookahead_s': lookahead_s,
-                                      'situation.model_contact': False}
+        overrides.setdefault('virtual_model', {}).update({
+            'situation.exit_lookahead_s': lookahead_s, 'situation.model_contact': False})
     if model_contact is not None:
         overrides.setdefault('virtual_model', {})['situation.model_contact'] = model_contact
-    sim = Simulation(load_config(CONFIG, overrides, axes=axes))
+    sim = Simulation(load_config(CONFIG, overrides, axes=axes, device=device))
     positions = [sim.drive.true_position.copy()]   # at t_0, then after each step
     samples = wrench if until_s is None else wrench[:int(round(until_s / DT))]
     run = sim.run(samples, on_cycle=lambda t_ns, messages: positions.append(
@@ -118,3 +123,32 @@ def test_the_held_reference_rests_at_the_static_compression_of_the_tissue(wrench
     hold = (run.time_s >= HOLD[0]) & (run.time_s < HOLD[1])
     rest = 0.2 / load_config(CONFIG)['virtual_model']['contact.stiffness_n_m']
     assert np.max(np.abs(run.reference_position_m[hold, Y] - rest)) < 0.1 * rest
+
+
+def test_conventional_control_relays_on_the_ball_screw_unless_its_model_enters_at_rest(wrench):
+    # On the friction device conventional control's feed-forward model runs ahead
+    # of the drive; switched to contact on the drive's position with its spring
+    # already compressed, it throws the drive out, again and again (a relay of
+    # hundreds of micrometres, the drive mostly in air). Entering where the drive
+    # will rest, it holds (docs/design.md, *Contact without chatter*).
+    def hold(entry_sync):
+        run, y = _run(wrench, 'conventional', device=BALLSCREW, entry_sync=entry_sync,
+                      until_s=HOLD[1])
+        t = run.time_s
+        return _hold_peak_to_peak_m(run, y), run.contact[(t >= HOLD[0]) & (t < HOLD[1])].mean()
+
+    printed, synced = hold(False), hold(True)
+    assert printed[0] > 100e-6 and printed[1] < 0.5
+    assert synced[0] < 5e-6 and synced[1] == 1.0
+
+
+def test_model_following_holds_still_on_the_ball_screw(wrench):
+    # Its integral action takes the friction's offset out: the drive rests
+    # micrometres from the surface, moving less than 5 um.
+    assert _hold_peak_to_peak_m(*_run(wrench, 'model_following', device=BALLSCREW,
+                                      until_s=HOLD[1])) < 5e-6
+
+
+def test_conventional_control_splits_on_the_ball_screw(wrench):
+    events = analyze(_run(wrench, 'conventional', device=BALLSCREW)[0]).events
+    assert events.split_s is not None and events.split_s >= events.blows[2]['end_s']

@@ -81,11 +81,19 @@ class ChiselingModel:
     torque_range_n_m : float
         With ``rotation``: largest plausible torque magnitude; beyond it, or
         non-finite, the sample is rejected like a bad force.
+    entry_sync_lag_s : float or None
+        When Eq 14 switches to contact, the proper feed-forward model (the one
+        conventional control commands) is put on the chiseling axis at
+        ``x_d + lag v_d``, where the drive will come to rest, so its spring
+        renders the drive's penetration and not the lead the model gained on
+        a friction-slowed drive (docs/design.md, *Contact without chatter*).
+        ``None`` keeps the printed model (no re-sync).
     """
 
     def __init__(self, contact, air, cutoff_rad_s, dt_s, chiseling_axis=1,
                  blow_detector=None, supported_object=None, force_range_n=2000.0,
-                 num_translations=3, walls=None, rotation=None, torque_range_n_m=100.0):
+                 num_translations=3, walls=None, rotation=None, torque_range_n_m=100.0,
+                 entry_sync_lag_s=None):
         if not 0 <= chiseling_axis < num_translations:
             raise ValueError(f'chiseling_axis must be in [0, {num_translations}),'
                              f' got {chiseling_axis}')
@@ -93,6 +101,9 @@ class ChiselingModel:
             raise ValueError(f'force_range_n must be > 0, got {force_range_n}')
         if not torque_range_n_m > 0.0:
             raise ValueError(f'torque_range_n_m must be > 0, got {torque_range_n_m}')
+        if entry_sync_lag_s is not None and not 0.0 <= entry_sync_lag_s < math.inf:
+            raise ValueError(f'entry_sync_lag_s must be >= 0, got {entry_sync_lag_s}')
+        self.entry_sync_lag_s = entry_sync_lag_s
         self.chiseling_axis = int(chiseling_axis)
         self.force_range_n = float(force_range_n)
         self.rotation = rotation
@@ -129,6 +140,7 @@ class ChiselingModel:
         self.last_force = [0.0] * self._num_inputs
         self.rejected_samples = 0
         self._last_drive_position_m = float(x[self.chiseling_axis])
+        self._was_in_contact = False
 
     def resync(self, drive_position_m, drive_velocity_m_s):
         """Put the three models on the drive's measured state; keep the tissue and filter.
@@ -162,6 +174,7 @@ class ChiselingModel:
         self.last_force = list(other.last_force)
         self.rejected_samples = other.rejected_samples
         self._last_drive_position_m = other._last_drive_position_m
+        self._was_in_contact = other._was_in_contact
         if self.rotation is not None:
             self.rotation.copy_state_from(other.rotation)
 
@@ -209,6 +222,11 @@ class ChiselingModel:
         v_d = (x_d[ax] - self._last_drive_position_m) / self.dt_s
         self._last_drive_position_m = x_d[ax]
         contact = obj.in_contact(f_v[ax], x_d[ax], v_d)
+        if contact and not self._was_in_contact and self.entry_sync_lag_s is not None:
+            # The switch into contact: the proper feed-forward model starts
+            # where the drive will rest (docs/design.md, *Contact without chatter*).
+            self.proper_feedforward.x[ax] = x_d[ax] + self.entry_sync_lag_s * v_d
+        self._was_in_contact = contact
         contact_mask = [False] * self._num_translations
         contact_mask[ax] = contact
         z = [0.0] * self._num_translations

@@ -53,6 +53,16 @@ VIRTUAL_MODEL_PARAMETERS = (
               'The reference model is also in contact while its own position is in the'
               ' tissue, so its spring engages and releases at zero compression; false is the'
               ' printed Eq 14 (docs/design.md, "Contact without chatter").'),
+    ParamSpec('situation.entry_sync', True,
+              "When Eq 14 switches to contact, conventional control's feed-forward model is"
+              ' put where the drive will rest, x_d + situation.entry_sync_lag_s v_d, so its'
+              ' spring renders the drive\'s penetration; false is the printed model, whose lead'
+              ' over a friction-slowed drive makes a relay (docs/design.md, "Contact without'
+              ' chatter").'),
+    ParamSpec('situation.entry_sync_lag_s', 0.0054,
+              'The drive\'s lag behind the feed-forward model as the model sees it [s]: T_m'
+              ' (4.91 ms on y) and half a control period (the command is held).', min=0.0,
+              max=0.1),
     ParamSpec('workspace.walls', True,
               'Workspace walls at the travel ends in every model (docs/design.md).',
               read_only=True),
@@ -129,7 +139,9 @@ def make_chiseling_model(params):
                               params['control_period_s'],
                               AXES.index(params['chiseling_axis']), blows, tissue,
                               params['force_range_n'], walls=walls, rotation=rotation,
-                              torque_range_n_m=params['rotation.torque_range_nm'])
+                              torque_range_n_m=params['rotation.torque_range_nm'],
+                              entry_sync_lag_s=params['situation.entry_sync_lag_s']
+                              if params['situation.entry_sync'] else None)
     except ValueError as exc:
         raise ParameterError(f'virtual_model: {exc}') from None
 

@@ -246,3 +246,45 @@ def test_a_reference_in_the_tissue_feels_it_though_the_drive_is_in_air(model_con
         assert x_ref > 0.015   # 2 s at about 10 mm/s
     # The feed-forward models keep Eq 14 on the drive: in air throughout.
     assert out.feedforward_position_m[1] > 0.015
+
+
+def _entering(lag_s):
+    """A model whose proper feed-forward model is 0.3 mm ahead of a drive about to enter."""
+    model = _model(entry_sync_lag_s=lag_s)
+    model.reset([0.0, -2e-5, 0.0])
+    model.proper_feedforward.x[1] = 3e-4      # the lead it gained on a slowed drive
+    model.step([0.0, 1.0, 0.0], [0.0, -2e-5, 0.0])   # in air; F_v becomes > 0
+    return model
+
+
+def test_the_proper_feedforward_model_enters_contact_where_the_drive_will_rest():
+    # The drive moves from 20 um before the surface to 10 um in over the period
+    # (v_d = 30 mm/s): at the switch the model is put at x_d + lag v_d, its
+    # velocity kept (docs/design.md, *Contact without chatter*).
+    lag, v_d = 0.0054, 0.03
+    synced, printed = _entering(lag), _entering(None)
+    a = synced.step([0.0, 1.0, 0.0], [0.0, 1e-5, 0.0])
+    b = printed.step([0.0, 1.0, 0.0], [0.0, 1e-5, 0.0])
+    assert a.contact and b.contact
+    assert a.proper_feedforward_position_m[1] == pytest.approx(1e-5 + lag * v_d, rel=1e-12)
+    assert b.proper_feedforward_position_m[1] > 2.9e-4      # printed: its own lead kept
+    for name in ('reference_position_m', 'feedforward_position_m', 'reference_velocity_m_s',
+                 'feedforward_velocity_m_s', 'proper_feedforward_velocity_m_s'):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    # Only the switch re-syncs: the next cycle in contact continues from there.
+    again = synced.step([0.0, 1.0, 0.0], [0.0, 2e-5, 0.0])
+    assert again.contact
+    assert again.proper_feedforward_position_m[1] != pytest.approx(2e-5 + lag * 0.01, rel=1e-6)
+    assert abs(again.proper_feedforward_position_m[1] - a.proper_feedforward_position_m[1]) \
+        < 1e-4
+    # Out (beyond delta) and in again: a new switch, a new re-sync.
+    assert not synced.step([0.0, 1.0, 0.0], [0.0, 0.02, 0.0]).contact
+    synced.step([0.0, 1.0, 0.0], [0.0, -1e-5, 0.0])
+    back = synced.step([0.0, 1.0, 0.0], [0.0, 1e-5, 0.0])
+    assert back.contact
+    assert back.proper_feedforward_position_m[1] == pytest.approx(1e-5 + lag * 0.02, rel=1e-12)
+
+
+def test_a_negative_entry_lag_is_refused():
+    with pytest.raises(ValueError, match='entry_sync_lag_s must be >= 0'):
+        _model(entry_sync_lag_s=-0.001)
