@@ -11,8 +11,10 @@ three controllers, each graph run's bags under OUT (about 30 s a run):
 
 The default scenario's 0.2 N hold (docs/design.md, *Contact without chatter*),
 simulated in-process with the printed Eq 14 (``situation.exit_lookahead_s: 0``),
-with the lookahead alone and with the default rule (the lookahead and the
-reference's own contact, ``situation.model_contact``), without and with a loop
+with the lookahead alone, with the lookahead and the reference's own contact
+(``situation.model_contact``) and with the default rule (both, and conventional
+control's model entering where the drive rests, ``situation.entry_sync``), without
+and with a loop
 delay (the drive's own ``delay.measurement_s`` and ``delay.command_s``, as the
 closed-loop tests set them). A documentation generator like ``gen_parameters.py``, not part of a
 package: it draws with matplotlib and saves as `chisel_analysis.plot` does.
@@ -45,14 +47,15 @@ Y = 1
 def simulate(controller, rule, delay_ms, wrench, axes=3, device=None):
     """Return ``(run, true drive positions)`` of the scenario up to the first blow.
 
-    ``rule`` is ``(exit lookahead [s], the reference's own contact)``; with a
-    ``device`` file its own delays apply and ``delay_ms`` must be 0.
+    ``rule`` is ``(exit lookahead [s], the reference's own contact, the entry
+    re-sync)``; with a ``device`` file its own delays apply and ``delay_ms`` must be 0.
     """
     measurement, command = DELAYS[delay_ms]
-    lookahead_s, model_contact = rule
+    lookahead_s, model_contact, entry_sync = rule
     overrides = {'admittance': {'controller': controller},
                  'virtual_model': {'situation.exit_lookahead_s': lookahead_s,
-                                   'situation.model_contact': model_contact},
+                                   'situation.model_contact': model_contact,
+                                   'situation.entry_sync': entry_sync},
                  'drive_sim': {'delay.measurement_s': measurement * DT,
                                'delay.command_s': command * DT}}
     if device is not None:
@@ -94,9 +97,11 @@ def main(path):
     """Draw the figure at ``path``; print the hold table (Markdown)."""
     wrench = Scenario.from_yaml(SCENARIO).samples(DT)
     default = load_config(CONFIG)['virtual_model']['situation.exit_lookahead_s']
-    printed, lookahead, own = (0.0, False), (default, False), (default, True)
+    printed, lookahead = (0.0, False, False), (default, False, False)
+    own, synced = (default, True, False), (default, True, True)
     rules = {printed: 'printed', lookahead: f'tau = {1e3 * default:g} ms',
-             own: f'tau = {1e3 * default:g} ms + reference own contact'}
+             own: f'tau = {1e3 * default:g} ms + reference own contact',
+             synced: f'tau = {1e3 * default:g} ms + reference own contact + entry sync'}
     table = {}
     for controller in CONTROLLERS:
         for rule in rules:
@@ -104,9 +109,9 @@ def main(path):
                 run, y = simulate(controller, rule, delay, wrench)
                 table[controller, rule, delay] = hold_peak_to_peak_um(run, y)
     before, y_before = simulate('two_dof', printed, 0, wrench)
-    after, y_after = simulate('two_dof', own, 0, wrench)
+    after, y_after = simulate('two_dof', synced, 0, wrench)
     before3, y_before3 = simulate('two_dof', printed, 3, wrench)
-    after3, y_after3 = simulate('two_dof', own, 3, wrench)
+    after3, y_after3 = simulate('two_dof', synced, 3, wrench)
 
     fig = Figure(figsize=(16, 10), dpi=100)
     axes = fig.subplots(2, 2)
@@ -136,7 +141,7 @@ def main(path):
     ax = axes[1, 1]
     delays = list(DELAYS)
     for i, controller in enumerate(CONTROLLERS):
-        for rule, style in zip(rules, (':', '--', '-')):
+        for rule, style in zip(rules, (':', '--', '-.', '-')):
             ax.plot(delays, [table[controller, rule, d] for d in delays], style,
                     marker='o', color=f'C{i}', label=f'{controller}, {rules[rule]}')
     ax.axhline(5.0, color='k', lw=0.8, ls='--')
@@ -165,16 +170,16 @@ def main(path):
               f' {1e6 * run.reference_position_m[hold, Y].max():.2f} um, in contact'
               f' {100 * run.contact[hold].mean():.0f} %, {switches} switches in'
               f' {HOLD[1] - HOLD[0]:.1f} s')
-    print(f'On {BALLSCREW.relative_to(WORKSPACE)}, peak-to-peak [um] (lookahead alone,'
-          ' default rule):')
+    print(f'On {BALLSCREW.relative_to(WORKSPACE)}, peak-to-peak [um] (min … max) with'
+          ' the lookahead alone, + reference own contact, + entry sync (the default):')
     for controller in CONTROLLERS:
         cells = []
-        for rule in (lookahead, own):
+        for rule in (lookahead, own, synced):
             run, y = simulate(controller, rule, 0, wrench, device=BALLSCREW)
             hold = (run.time_s >= HOLD[0]) & (run.time_s < HOLD[1])
             cells.append(f'{hold_peak_to_peak_um(run, y):.2f} ({1e6 * y[hold, Y].min():.1f}'
                          f' … {1e6 * y[hold, Y].max():.1f})')
-        print(f'  {controller}: {cells[0]}, {cells[1]}')
+        print(f'  {controller}: {", ".join(cells)}')
 
 
 def realtime_holds(runs, out_dir, device=BALLSCREW):
