@@ -8,9 +8,11 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.requirements-installed
 OUT ?= out
-# Each test run gets its own DDS domain and keeps discovery on this machine.
+# Discovery stays on this machine; demo and bench run in a domain of their own (20-99). The
+# test suites each claim one of 100-199 that no other suite holds
+# (chisel_common.testing.claim_dds_domain).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
-export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 200 + 20 )))
+export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 80 + 20 )))
 
 # Source the venv and the colcon install space; rclpy's .pth hook sets LD_LIBRARY_PATH.
 RUN := source $(VENV)/bin/activate && source install/setup.bash &&

@@ -1,19 +1,20 @@
 """Shared fixtures of the workspace tests: isolated DDS, node processes, a test node.
 
-Every test run gets its own ``ROS_DOMAIN_ID`` (random in 100-199) and keeps
-discovery on this machine; every process a test starts is stopped (SIGINT,
+Every test run gets its own ``ROS_DOMAIN_ID`` (one of 100-199 that no other claiming
+test session on this machine holds, ``chisel_common.testing.claim_dds_domain``) and
+keeps discovery on this machine; every process a test starts is stopped (SIGINT,
 then SIGKILL) in the fixture's teardown.
 """
 
-import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import time
 
 import pytest
 import yaml
+
+from chisel_common.testing import claim_dds_domain
 
 WORKSPACE = Path(__file__).resolve().parents[1]
 CONFIG = WORKSPACE / 'config' / 'chisel.yaml'
@@ -44,11 +45,8 @@ def sigint_interrupts():
 
 @pytest.fixture(scope='session', autouse=True)
 def ros_domain():
-    """One DDS domain for this test run, discovery on localhost only."""
-    domain = random.randint(100, 199)
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    return domain
+    """One DDS domain for this test run that no other claiming session holds, localhost only."""
+    return claim_dds_domain()
 
 
 def stop_process(proc, timeout_s=5.0):

@@ -2,7 +2,6 @@
 
 import os
 import re
-import random
 import subprocess
 import sys
 import threading
@@ -17,11 +16,7 @@ BAG_SECONDS = 1.5
 
 @pytest.fixture(scope='module')
 def dds_env():
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(random.randint(100, 199))
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    return env
+    return dict(os.environ)   # the session's own DDS domain (conftest.py, ros_domain)
 
 
 @pytest.fixture(scope='module')

@@ -1,7 +1,5 @@
 """The admittance node in this process (a real rclpy context, no graph needed)."""
 
-import os
-import random
 
 import pytest
 import rclpy
@@ -10,8 +8,6 @@ from rclpy.parameter import Parameter
 
 @pytest.fixture
 def node():
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     from chisel_admittance.admittance_node import AdmittanceNode
     rclpy.init(args=['--ros-args', '-p', 'timing_mode:=realtime'])
     n = AdmittanceNode()

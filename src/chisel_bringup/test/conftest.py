@@ -4,6 +4,10 @@ import signal
 
 import pytest
 
+from chisel_common.testing import claim_dds_domain
+
+claim_dds_domain()  # this suite's own DDS domain, before any node starts
+
 
 @pytest.fixture(scope='session', autouse=True)
 def sigint_interrupts():

@@ -1,7 +1,5 @@
 """chisel_common.guards: the publisher guard on real rclpy nodes of one context."""
 
-import os
-import random
 import time
 
 import rclpy
@@ -11,8 +9,6 @@ from chisel_common.guards import PublisherGuard
 
 
 def test_publisher_guard_names_a_foreign_publisher_and_clears_when_it_leaves():
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     context = rclpy.Context()
     rclpy.init(context=context)
     try:

@@ -5,8 +5,6 @@ is handed; a context without one (a node a test builds) changes nothing.
 """
 
 import contextlib
-import os
-import random
 import time
 
 import pytest
@@ -31,8 +29,6 @@ def test_a_context_without_a_loop_has_no_intra_process_delivery():
 @contextlib.contextmanager
 def _realtime_node(name):
     """A realtime-mode rclpy node ``/chisel/<name>`` in its own context, destroyed after."""
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
@@ -114,8 +110,6 @@ def test_intra_process_delivers_the_bytes_in_order_and_dds_readers_still_get_the
     # bytes from the loop's drain, in publication order, with no DDS reader;
     # a guarded one keeps a DDS reader that only counts publishers; a reader
     # in another context (another process, for DDS) gets every message over DDS.
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     intra = IntraProcess(['drive_sim', 'virtual_model', 'admittance'])
     loop = ControlLoop()
     process = ProcessContext(loop, intra)

@@ -40,7 +40,7 @@ def _run_slow_teardown(sleep_s):
     import os
     import subprocess
     import sys
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID='87')
+    env = dict(os.environ)   # the suite's own DDS domain (conftest.py)
     return subprocess.run([sys.executable, '-c', _SLOW_TEARDOWN, str(sleep_s)], env=env,
                           capture_output=True, text=True, timeout=60)
 

@@ -11,7 +11,6 @@ follows the fresh ones again.
 """
 
 import os
-import random
 import subprocess
 import threading
 import time
@@ -39,16 +38,13 @@ SPEED_M_S = 0.1
 
 
 @pytest.fixture
-def drive(tmp_path, monkeypatch):
+def drive(tmp_path):
     """A realtime drive_sim process whose command source is this test's node."""
     overrides = tmp_path / 'overrides.yaml'
     overrides.write_text(yaml.safe_dump({'/chisel/drive_sim': {'ros__parameters': {
         'timing_mode': 'realtime', 'axes': 3, 'command_source': '/stale_test',
         'command_timeout_s': TIMEOUT_S}}}))
-    # An isolated DDS domain on this machine, for the drive and this process.
-    monkeypatch.setenv('ROS_DOMAIN_ID', os.environ.get('ROS_DOMAIN_ID',
-                                                       str(random.randint(100, 199))))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # The drive and this process share the suite's own DDS domain (conftest.py).
     env = dict(os.environ)
     exe = os.path.join(get_package_prefix('chisel_drive_sim'), 'lib', 'chisel_drive_sim',
                        'drive_sim')

@@ -1,8 +1,6 @@
 """The force sensor node applies the sensor model to what it publishes (in this process)."""
 
-import os
 from pathlib import Path
-import random
 import time
 
 import numpy as np
@@ -35,8 +33,6 @@ def _joint_states(t_ns, position, velocity):
 
 @pytest.fixture
 def graph(request):
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(150, 199)))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     from chisel_force_sensor.force_sensor_node import ForceSensorNode
     params = ['timing_mode:=lockstep', 'axes:=3', f'scenario_file:={SCENARIO}',
               'lookahead_samples:=0', 'tare.window_samples:=5', *request.param]
