@@ -400,9 +400,15 @@ def _stop_container(processes, proc, cli):
     for name in MANAGED:
         assert cli.wait(lambda: ('finalized' in [g for _, g in cli.events[name]]), 5.0), \
             (name, cli.events[name])
-        assert cli.events[name] == [('active', 'deactivating'), ('deactivating', 'inactive'),
-                                    ('inactive', 'shuttingdown'),
-                                    ('shuttingdown', 'finalized')], (name, cli.events[name])
+        # The activation just before the stop publishes its own 'activating' ->
+        # 'active', which on a loaded machine can arrive after the clear above
+        # (a fresh clone on 2026-12-24): the way out is judged after it.
+        events = list(cli.events[name])
+        while events[:1] == [('activating', 'active')]:
+            events.pop(0)
+        assert events == [('active', 'deactivating'), ('deactivating', 'inactive'),
+                          ('inactive', 'shuttingdown'), ('shuttingdown', 'finalized')], \
+            (name, cli.events[name])
 
 
 def test_container_configures_activates_and_shuts_down_its_managed_nodes(
