@@ -92,8 +92,9 @@ def test_idle_writes_batches_in_order_and_every_message(tmp_path, monkeypatch):
         assert batches == [first_joint, len(sent) - first_joint], batches
         # A few more, held back, then written at the flush that is due.
         for k in range(200, 205):
-            wrench(_wrench(k))
-            sent.append((topics.WRENCH, _wrench(k)))
+            data = _wrench(k)   # one serialization: CDR's padding bytes are not defined
+            wrench(data)
+            sent.append((topics.WRENCH, data))
         assert not node._idle_write(far) and len(node._queue) == 5
         monkeypatch.setattr(node, '_last_flush', 0.0)
         assert not node._idle_write(far) and not node._queue

@@ -46,7 +46,11 @@ def test_sigterm_raises_system_exit_143_inside_only():
 
 
 def test_stop_processes_interrupts_then_kills():
-    polite = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
+    # SIGINT at its default in the polite child whatever this process inherited
+    # (a shell without job control hands it ignored, and an ignored signal stays
+    # ignored across exec): the test is of stop_processes, not of its caller.
+    polite = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'],
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deaf = subprocess.Popen([sys.executable, '-c', 'import signal, time\n'
                              'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
                              'print("ready", flush=True)\ntime.sleep(60)'],
