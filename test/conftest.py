@@ -84,9 +84,18 @@ class Processes:
         args += list(ros_args)
         log = self.tmp_path / f'{node}.log'
         self.logs[node] = log
-        self.procs[node] = subprocess.Popen(
-            args, cwd=WORKSPACE, stdout=open(log, 'w'), stderr=subprocess.PIPE, text=True)
+        # stderr (where rclpy logs) goes to a file too: a pipe nobody reads
+        # would block a node that logs more than the pipe holds.
+        with open(log, 'w') as out, open(self._stderr_path(node), 'w') as err:
+            self.procs[node] = subprocess.Popen(args, cwd=WORKSPACE, stdout=out, stderr=err)
         return self.procs[node]
+
+    def _stderr_path(self, node):
+        return self.tmp_path / f'{node}.stderr'
+
+    def stderr(self, node):
+        """What ``node`` wrote to stderr so far."""
+        return self._stderr_path(node).read_text()
 
     def stop_all(self):
         for proc in self.procs.values():

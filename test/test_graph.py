@@ -27,13 +27,15 @@ def test_bad_parameter_is_one_line_error(processes, tmp_path):
     ]
     for args in cases:
         proc = processes.start('virtual_model', *args, params_file=False)
-        _, err = proc.communicate(timeout=15)
+        proc.wait(timeout=15)
+        err = processes.stderr('virtual_model')
         lines = err.strip().splitlines()
         assert proc.returncode == 2, err
         assert lines == ["virtual_model: parameter 'low_pass.cutoff_rad_s': must be > 0 and"
                          " <= 10000, got -1.0"], err
     proc = processes.start('virtual_model', overrides={'low_pass': {'cutoff_rad_s': -1.0}})
-    _, err = proc.communicate(timeout=15)
+    proc.wait(timeout=15)
+    err = processes.stderr('virtual_model')
     assert proc.returncode == 2
     assert "parameter 'low_pass.cutoff_rad_s'" in err and len(err.strip().splitlines()) == 1
 
@@ -113,7 +115,8 @@ def test_lockstep_refuses_a_clock_the_sensor_cannot_follow(processes):
     processes.start('force_sensor', overrides=dict(lockstep, lookahead_samples=2))
     drive = processes.start('drive_sim', overrides=dict(
         lockstep, clock_every_steps=10, start_barrier='none', settle_s=0.2))
-    _, err = drive.communicate(timeout=30)
+    drive.wait(timeout=30)
+    err = processes.stderr('drive_sim')
     assert drive.returncode == 2, err
     assert err.strip().splitlines()[-1] == (
         "drive_sim: parameter 'clock_every_steps' (10) needs the force sensor's"
@@ -217,7 +220,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     assert spin_until(test_node, lambda: all(heard[t] > 10 for t in topics.GRAPH_TOPICS[1:])
                       and len(rec.wrenches) > 10, 30.0), heard
     for name, proc in processes.procs.items():
-        assert proc.poll() is None, f'{name} died: {proc.stderr.read()}'
+        assert proc.poll() is None, f'{name} died: {processes.stderr(name)}'
     # Five more 1 kHz subscriptions in this Python process load the two cores
     # the graph runs on; the rest of the test needs only command and wrench.
     for sub in counters:

@@ -318,7 +318,7 @@ def test_drive_moves_only_while_active_and_deactivation_halts_it(processes):
         cli.close()
     assert proc.poll() is None, processes.logs['drive_sim'].read_text()
     processes.stop_all()
-    assert proc.returncode == 0, proc.stderr.read()
+    assert proc.returncode == 0, processes.stderr('drive_sim')
 
 
 def test_controller_publishes_only_while_configured_and_stops_with_zero(processes):
@@ -355,7 +355,7 @@ def test_controller_publishes_only_while_configured_and_stops_with_zero(processe
         cli.close()
     assert proc.poll() is None, processes.logs['admittance'].read_text()
     processes.stop_all()
-    assert proc.returncode == 0, proc.stderr.read()
+    assert proc.returncode == 0, processes.stderr('admittance')
 
 
 def test_chisel_graph_drives_the_transitions_and_equals_the_simulator(tmp_path):
@@ -395,7 +395,8 @@ def _stop_container(processes, proc, cli):
     for name in MANAGED:
         cli.events[name].clear()
     processes.stop_all()
-    assert proc.returncode == 0, (proc.stderr.read(), processes.logs['container'].read_text())
+    assert proc.returncode == 0, (processes.stderr('container'),
+                                  processes.logs['container'].read_text())
     # The container's way out, as the transitions it published (start -> goal).
     for name in MANAGED:
         assert cli.wait(lambda: ('finalized' in [g for _, g in cli.events[name]]), 5.0), \
