@@ -96,6 +96,27 @@ def test_bode_prints_margins_and_draws(tmp_path, capsys):
     assert_figure(fig, 1600, 1000)
 
 
+def test_bode_on_a_device_adds_its_delay_to_the_phase(capsys):
+    device = CONFIG.parent / 'devices' / 'ballscrew.yaml'   # T_m, K_m as configured; 1.5 ms
+    assert main(['bode', '--config', str(CONFIG), '--device', str(device)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    loops = [line for line in lines if 'gain crossover' in line]
+    # One column for every loop's figures, whatever its label.
+    assert len({line.index('gain crossover') for line in loops}) == 1, loops
+
+    def figures(label):
+        line, = [line for line in loops if line.startswith(label + ' ')]
+        words = line[len(label):].split()
+        return float(words[2]), float(words[6])   # crossover [rad/s], phase margin [deg]
+
+    # A pure delay tau leaves the gain crossover where it is and takes w_c tau
+    # off the phase margin: the device line against the nominal sampled loop.
+    for law in ('two_dof', 'model_following'):
+        (w_n, pm_n), (w_d, pm_d) = figures(f'{law} nominal'), figures(f'{law} on the device')
+        assert w_d == pytest.approx(w_n, abs=1e-4)
+        assert pm_n - pm_d == pytest.approx(np.degrees(w_n * 0.0015), abs=0.011)  # printed to 0.01
+
+
 def test_sweep_table_check_and_figure(tmp_path, capsys):
     fig = tmp_path / 'sweep.png'
     assert main(['sweep', '--config', str(CONFIG), '--axes', '3', '--frequencies', '10', '20',

@@ -20,11 +20,14 @@ def add_arguments(parser):
                         help='also draw the Bode diagrams to this PNG')
 
 
+LABEL_WIDTH = 32  # the longest label, 'model_following worst phase m.', and two spaces
+
+
 def format_margins(name, m):
     """Return one line: the crossovers and margins ``m`` of the loop ``name``."""
     gm = 'inf (phase never reaches -180 deg)' if not math.isfinite(m.gain_margin) \
         else f'{m.gain_margin_db:.2f} dB at {m.phase_crossover_rad_s:.4g} rad/s'
-    return (f'{name:<28}gain crossover {m.gain_crossover_rad_s:8.4f} rad/s'
+    return (f'{name:<{LABEL_WIDTH}}gain crossover {m.gain_crossover_rad_s:8.4f} rad/s'
             f'   phase margin {m.phase_margin_deg:7.2f} deg   gain margin {gm}')
 
 
