@@ -9,6 +9,12 @@ three controllers, each graph run's bags under OUT (about 30 s a run):
 
     python docs/gen_contact_figure.py --realtime RUNS OUT
 
+and the 2 DOF hold on the ball screw against the phase lead's gain ``k`` (Eq 18;
+the paper's is 3 1/s), with the whole scenario's split and run RMS on both devices
+(about 10 s a gain):
+
+    python docs/gen_contact_figure.py --two-dof-gains 3 4 5 6
+
 The default scenario's 0.2 N hold (docs/design.md, *Contact without chatter*),
 simulated in-process with the printed Eq 14 (``situation.exit_lookahead_s: 0``),
 with the lookahead alone, with the lookahead and the reference's own contact
@@ -215,8 +221,45 @@ def realtime_holds(runs, out_dir, device=BALLSCREW):
         print(f'  {controller}: {cells}')
 
 
+def two_dof_gains(gains):
+    """Print, per phase lead gain ``k``: the 2 DOF hold on the ball screw, the split, the run RMS.
+
+    The whole default scenario on the ideal device and on ``ballscrew.yaml``
+    (the default rule); the RMS ratio is 2 DOF's position error over the run
+    against conventional control's (whose command has no ``k``) on the same device.
+    """
+    from chisel_analysis.design import device_margins
+
+    wrench = Scenario.from_yaml(SCENARIO).samples(DT)
+    devices = {'ideal': None, BALLSCREW.stem: BALLSCREW}
+
+    def whole_run(controller, k, device):
+        overrides = {'admittance': {'controller': controller, 'phase_lead.gain_per_s': k}}
+        config = load_config(CONFIG, overrides, axes=3, device=device)
+        sim = Simulation(config)
+        positions = [sim.drive.true_position.copy()]
+        run = sim.run(wrench, on_cycle=lambda t_ns, messages:
+                      positions.append(sim.drive.true_position.copy()))
+        error = run.reference_position_m[:, Y] - run.drive_position_m[:, Y]
+        return (run, np.array(positions[:-1]), np.sqrt(np.mean(error ** 2)), config)
+
+    conventional = {name: whole_run('conventional', 3.0, d)[2] for name, d in devices.items()}
+    print('| k [1/s] | device | hold peak-to-peak [um] | split | run RMS x, 2 DOF / conv.'
+          ' | phase margin, gain margin on the device |')
+    print('|---|---|---|---|---|---|')
+    for k in gains:
+        for name, device in devices.items():
+            run, positions, rms, config = whole_run('two_dof', k, device)
+            m = device_margins(config, 'two_dof', 'y')
+            print(f'| {k:g} | {name} | {hold_peak_to_peak_um(run, positions):.1f} |'
+                  f' {"yes" if run.split.any() else "no"} | {rms / conventional[name]:.3f} |'
+                  f' {m.phase_margin_deg:.1f} deg, {m.gain_margin_db:.1f} dB |')
+
+
 if __name__ == '__main__':
     if len(sys.argv) > 1 and sys.argv[1] == '--realtime':
         realtime_holds(int(sys.argv[2]), sys.argv[3])
+    elif len(sys.argv) > 1 and sys.argv[1] == '--two-dof-gains':
+        two_dof_gains([float(k) for k in sys.argv[2:]])
     else:
         main(sys.argv[1] if len(sys.argv) > 1 else 'docs/figures/contact_chatter.png')
