@@ -50,11 +50,12 @@ CONTROLLERS = ('conventional', 'two_dof', 'model_following')
 Y = 1
 
 
-def simulate(controller, rule, delay_ms, wrench, axes=3, device=None):
+def simulate(controller, rule, delay_ms, wrench, axes=3, device=None, gain=None):
     """Return ``(run, true drive positions)`` of the scenario up to the first blow.
 
     ``rule`` is ``(exit lookahead [s], the reference's own contact, the entry
-    re-sync)``; with a ``device`` file its own delays apply and ``delay_ms`` must be 0.
+    re-sync)``; with a ``device`` file its own delays apply and ``delay_ms`` must be 0;
+    ``gain`` replaces the phase lead's ``k`` (Eq 18).
     """
     measurement, command = DELAYS[delay_ms]
     lookahead_s, model_contact, entry_sync = rule
@@ -66,6 +67,8 @@ def simulate(controller, rule, delay_ms, wrench, axes=3, device=None):
                                'delay.command_s': command * DT}}
     if device is not None:
         del overrides['drive_sim']
+    if gain is not None:
+        overrides['admittance']['phase_lead.gain_per_s'] = gain
     sim = Simulation(load_config(CONFIG, overrides, axes=axes, device=device))
     positions = [sim.drive.true_position.copy()]   # at t_0, then after each step
     run = sim.run(wrench[:int(round(HOLD[1] / DT))], on_cycle=lambda t_ns, messages:
@@ -254,6 +257,12 @@ def two_dof_gains(gains):
             print(f'| {k:g} | {name} | {hold_peak_to_peak_um(run, positions):.1f} |'
                   f' {"yes" if run.split.any() else "no"} | {rms / conventional[name]:.3f} |'
                   f' {m.phase_margin_deg:.1f} deg, {m.gain_margin_db:.1f} dB |')
+    print('The ideal device with 0, 1, 2, 3 ms of loop delay, 2 DOF hold peak-to-peak [um]:')
+    rule = (load_config(CONFIG)['virtual_model']['situation.exit_lookahead_s'], True, True)
+    for k in gains:
+        holds = [f'{hold_peak_to_peak_um(*simulate("two_dof", rule, d, wrench, gain=k)):.2f}'
+                 for d in DELAYS]
+        print(f'  k = {k:g}: {", ".join(holds)}')
 
 
 if __name__ == '__main__':
