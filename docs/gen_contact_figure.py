@@ -7,7 +7,9 @@ Run from the workspace root with the workspace sourced (about a minute):
 and the hold in the realtime graph on the ball-screw device, RUNS runs of the
 three controllers, each graph run's bags under OUT (about 30 s a run):
 
-    python docs/gen_contact_figure.py --realtime RUNS OUT
+    python docs/gen_contact_figure.py --realtime RUNS OUT [CONFIG]
+
+(CONFIG: another parameter file than config/chisel.yaml, e.g. one with another gain),
 
 and the 2 DOF hold on the ball screw against the phase lead's gain ``k`` (Eq 18;
 the paper's is 3 1/s), with the whole scenario's split and run RMS on both devices
@@ -191,7 +193,7 @@ def main(path):
         print(f'  {controller}: {", ".join(cells)}')
 
 
-def realtime_holds(runs, out_dir, device=BALLSCREW):
+def realtime_holds(runs, out_dir, device=BALLSCREW, config=CONFIG):
     """Print the hold's peak-to-peak motion of ``runs`` realtime graph runs per controller.
 
     Each run is ``chisel graph --mode realtime --controller all --duration 4.7``
@@ -207,9 +209,9 @@ def realtime_holds(runs, out_dir, device=BALLSCREW):
     for i in range(runs):
         run_dir = Path(out_dir) / f'run{i}'
         subprocess.run(['chisel', 'graph', '--mode', 'realtime', '--controller', 'all',
-                        '--device', str(device), '--scenario', str(SCENARIO),
-                        '--duration', '4.7', '--out', str(run_dir)], check=True,
-                       stdout=subprocess.DEVNULL)
+                        '--config', str(config), '--device', str(device),
+                        '--scenario', str(SCENARIO), '--duration', '4.7',
+                        '--out', str(run_dir)], check=True, stdout=subprocess.DEVNULL)
         for controller in CONTROLLERS:
             run = read_run(run_dir / controller / 'bag')
             t = run.time_s
@@ -267,7 +269,8 @@ def two_dof_gains(gains):
 
 if __name__ == '__main__':
     if len(sys.argv) > 1 and sys.argv[1] == '--realtime':
-        realtime_holds(int(sys.argv[2]), sys.argv[3])
+        realtime_holds(int(sys.argv[2]), sys.argv[3],
+                       config=sys.argv[4] if len(sys.argv) > 4 else CONFIG)
     elif len(sys.argv) > 1 and sys.argv[1] == '--two-dof-gains':
         two_dof_gains([float(k) for k in sys.argv[2:]])
     else:
