@@ -274,8 +274,10 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
                 if abs(b[0] - a[0] - 1e-3) < 1e-4]
     # A wait, not a speed figure: on a loaded box the five processes drop cycles and
     # trip watchdogs, and 30 consecutive computed pairs may take a while (a fresh
-    # clone once had 12 after 5 s).
-    assert spin_until(test_node, lambda: len(steps()) > 30, 20.0), len(steps())
+    # clone once had 12 after 5 s, another 28 after 20 s while a simulation took one
+    # of its two cores). On a quiet machine they come within 0.1 s.
+    wait_s = 60.0
+    assert spin_until(test_node, lambda: len(steps()) > 30, wait_s), len(steps())
     # The operator force is small and steady here; a jump would be the whole
     # feedback term at once. Per cycle the blend moves by dt/switch_ramp_s.
     assert max(steps()) < 0.01, max(steps())
@@ -283,7 +285,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
         k0 = len(rec.commands)
         res = _set(test_node, ('admittance', 'controller'), controller)
         assert res.successful, res.reason
-        assert spin_until(test_node, lambda: len(steps()) > 30, 20.0), len(steps())
+        assert spin_until(test_node, lambda: len(steps()) > 30, wait_s), len(steps())
         # Model following's feedback (k = 30 1/s) may differ from the paper's
         # laws by several 0.1 m/s on this loaded five-process graph: blended
         # over 50 ms that is ~12 mm/s a cycle (measured once). Judged by the
