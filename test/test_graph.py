@@ -275,7 +275,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     # A wait, not a speed figure: on a loaded box the five processes drop cycles and
     # trip watchdogs, and 30 consecutive computed pairs may take a while (a fresh
     # clone once had 12 after 5 s, another 28 after 20 s while a simulation took one
-    # of its two cores). On a quiet machine they come within 0.1 s.
+    # of its two cores); the timeout only costs time on a box that slow.
     wait_s = 60.0
     assert spin_until(test_node, lambda: len(steps()) > 30, wait_s), len(steps())
     # The operator force is small and steady here; a jump would be the whole
