@@ -187,6 +187,26 @@ def _left_clean(proc, out_dir):
         remove_stale()
 
 
+def _exits(proc, timeout_s, out_dir):
+    """Return ``proc``'s ``(stdout, stderr)`` once it ended; fail with its stacks if it does not.
+
+    A ``chisel graph`` that has not ended ``timeout_s`` after its signal is
+    asked for every thread's stack (``kill -USR1``, chisel_cli.cli) and then
+    killed; the failure shows the stacks and the tail of each of the run's logs.
+    """
+    try:
+        return proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(1.0)
+        proc.kill()
+        _, err = proc.communicate()
+        logs = {log.name: log.read_text().splitlines()[-5:]
+                for log in sorted((Path(out_dir) / 'logs').glob('*.log'))}
+        pytest.fail(f'chisel did not exit {timeout_s:g} s after the signal; its stacks:\n{err}'
+                    f'\nlogs: {logs}')
+
+
 def _wait_for_log(path, marker, proc, timeout_s=90.0):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and proc.poll() is None and not (
@@ -207,7 +227,7 @@ def test_graph_netns_interrupted_removes_namespaces_and_processes(tmp_path):
         assert len(_mine(proc.pid)) == 2
         _wait_for_log(out_dir / 'logs' / 'operator.log', 'sampling started', proc)
         proc.send_signal(signal.SIGINT)  # Ctrl-C mid-run
-        proc.communicate(timeout=60)
+        _exits(proc, 60, out_dir)
     assert proc.returncode == 130
     assert _mine(proc.pid) == []
     assert _processes_of(out_dir) == []
@@ -230,7 +250,7 @@ def test_graph_netns_lockstep_interrupted_leaves_no_process_or_namespace(tmp_pat
         for signum in signals:
             proc.send_signal(signum)
             time.sleep(0.2)
-        _, err = proc.communicate(timeout=60)
+        _, err = _exits(proc, 60, out_dir)
     assert proc.returncode == 128 + signals[0], err
     assert [n for n in list_namespaces() if n.startswith(PREFIX)
             and n.split('-')[1] == str(proc.pid)] == []

@@ -2,9 +2,13 @@
 
 Every subcommand prints a one-line ``chisel <cmd>: error: ...`` and exits 2 on
 bad input (missing file, bad parameter, bad scenario), never a traceback.
+``kill -USR1 PID`` makes a running ``chisel`` write every thread's Python stack to
+its stderr and go on (where a run that should have ended is waiting).
 """
 
 import argparse
+import faulthandler
+import signal
 import sys
 
 from .options import UserError
@@ -38,8 +42,25 @@ def build_parser():
     return parser
 
 
+def stacks_on_sigusr1():
+    """Let SIGUSR1 write every thread's Python stack to the process's stderr; True if set.
+
+    Not where there is no SIGUSR1 or no real stderr (an embedding host, a test
+    capturing it): the command then runs as before.
+    """
+    stderr = sys.__stderr__
+    if not hasattr(signal, 'SIGUSR1') or stderr is None:
+        return False
+    try:
+        faulthandler.register(signal.SIGUSR1, file=stderr, all_threads=True)
+    except (ValueError, OSError, RuntimeError):
+        return False
+    return True
+
+
 def main(argv=None):
     """Entry point of the ``chisel`` executable."""
+    stacks_on_sigusr1()
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, 'command', None) == 'analyze' and len(args.bags) > 2:
