@@ -13,7 +13,7 @@ import time
 
 from .graph import (SHAPES, SIDE_NAMES, SIDES, GraphError, executable, two_host_env,
                     _link_counters, _log_has, _logged_cpu_s, _tail)
-from .supervise import cpu_time_s, signals_deferred, stop_processes
+from .supervise import cpu_time_s, polled, signals_deferred, stop_processes
 
 __all__ = ['FloorResult', 'run_floor']
 
@@ -109,12 +109,12 @@ def run_floor(duration_s, out_dir, *, period_s=0.001, env=None, timeout_s=60.0, 
                 procs[name] = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
                                                env=proc_env, start_new_session=True)
         sensor = procs[finisher]
-        while sensor.poll() is None:
+        while polled(sensor) is None:  # signals act between polls (supervise.polled)
             if cpu_at_start is None and _log_has(logs[finisher], 'sampling started'):
                 cpu_at_start = {name: cpu_time_s(p.pid) for name, p in procs.items()}
                 steady_t0 = time.monotonic()
             for name, proc in procs.items():
-                if proc.poll() is not None and name != finisher:
+                if polled(proc) is not None and name != finisher:
                     raise GraphError(f'floor process {name} exited early with code'
                                      f' {proc.returncode}; see {logs[name]}:'
                                      f' {_tail(logs[name])}')

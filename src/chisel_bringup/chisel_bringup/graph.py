@@ -59,7 +59,7 @@ from chisel_force_sensor.operator import load_operator
 from chisel_force_sensor.recorded import read_bag_wrenches
 
 from .live import BRIDGE_NODE, with_bridge
-from .supervise import cpu_time_s, signals_deferred, sigterm_raises, stop_processes
+from .supervise import cpu_time_s, polled, signals_deferred, sigterm_raises, stop_processes
 
 __all__ = ['GraphError', 'GraphResult', 'NODES', 'SHAPES', 'SIDES',
            'executable', 'two_host_env', 'run_graph', 'summarize']
@@ -366,12 +366,14 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
             start_log = result.logs['force_sensor' if not lockstep else 'drive_sim']
             start_marker = 'sampling started' if not lockstep else 'starting the clock'
             cpu_at_start = steady_t0 = None
-            while last.poll() is None:
+            # Every poll through polled(): a signal acts between polls, never
+            # inside one (it would leave the process unreapable).
+            while polled(last) is None:
                 if cpu_at_start is None and _log_has(start_log, start_marker):
                     cpu_at_start = {name: cpu_time_s(p.pid) for name, p in procs.items()}
                     steady_t0 = time.monotonic()
                 for name, proc in procs.items():
-                    code = proc.poll()
+                    code = polled(proc)
                     if name != finisher and code is not None and on_started is None:
                         raise GraphError(f'{name} exited early with code {code}; see '
                                          f'{result.logs[name]}: {_tail(result.logs[name])}')

@@ -48,7 +48,7 @@ from chisel_common import topics
 from chisel_common.wire import stamp_ns
 
 from .graph import GraphError, run_graph
-from .supervise import cpu_time_s
+from .supervise import cpu_time_s, polled
 
 __all__ = ['SoakError', 'rss_bytes', 'run_soak', 'format_interval', 'format_soak']
 
@@ -342,7 +342,7 @@ def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='c
         count = max(1, int(duration_s / interval_s + 1e-9))
         next_t = time.monotonic() + interval_s
         while runner.is_alive() and len(intervals) <= count:
-            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            dead = {n: p.returncode for n, p in procs.items() if polled(p) is not None}
             if dead and not all(code == 0 for code in dead.values()):
                 raise SoakError('graph process(es) ended early: ' + ', '.join(
                     f'{n} (exit {c})' for n, c in dead.items()) + f'; logs in {out_dir / "logs"}')

@@ -18,7 +18,7 @@ import subprocess
 import threading
 import time
 
-__all__ = ['signals_deferred', 'sigterm_raises', 'stop_processes', 'cpu_time_s']
+__all__ = ['signals_deferred', 'sigterm_raises', 'polled', 'stop_processes', 'cpu_time_s']
 
 _DEFERRED = (signal.SIGINT, signal.SIGTERM)
 
@@ -73,10 +73,28 @@ def signals_deferred():
                 signal.raise_signal(pending[0])
 
 
+def polled(proc):
+    """Return ``proc.poll()`` with SIGINT and SIGTERM held until it returned.
+
+    A signal whose handler raises (Ctrl-C's ``KeyboardInterrupt``,
+    :func:`sigterm_raises`' ``SystemExit``) can land inside ``Popen.poll``
+    between its taking the ``Popen``'s waitpid lock and the ``try`` that
+    releases it (CPython's ``Popen._internal_poll``): the lock stays taken, and
+    every later ``wait()`` of that process spins (with a timeout) or blocks
+    (without). A supervising loop polls through this function, so its signals
+    act between polls.
+    """
+    with signals_deferred():
+        return proc.poll()
+
+
 def stop_processes(procs, timeout_s=5.0):
     """SIGINT each running process, wait up to ``timeout_s`` in all, then SIGKILL.
 
-    Runs to its end whatever signals come meanwhile (:func:`signals_deferred`).
+    Runs to its end whatever signals come meanwhile (:func:`signals_deferred`),
+    and ends even where a process cannot be reaped: after SIGKILL it waits
+    ``timeout_s`` more and goes on (the process is then left with
+    ``returncode`` None; see :func:`polled` for how that can happen).
     """
     with signals_deferred():
         for proc in procs:
@@ -88,7 +106,8 @@ def stop_processes(procs, timeout_s=5.0):
                 proc.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 proc.kill()
-                proc.wait()
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(timeout_s)
 
 
 def cpu_time_s(pid):
