@@ -26,9 +26,13 @@ def _wait_for(path, text, proc, timeout_s):
 def test_sigusr1_writes_the_stacks_and_the_command_goes_on(tmp_path):
     out, err = tmp_path / 'out.log', tmp_path / 'err.log'
     # netft-sim runs until interrupted and needs no ROS: a long-running chisel.
+    # SIGINT at its default in the child whatever this run inherited (a shell
+    # without job control hands it ignored, and an ignored signal stays ignored
+    # across exec): the test is of the stack dump, not of its caller.
     with open(out, 'w') as o, open(err, 'w') as e:
         proc = subprocess.Popen([sys.executable, '-m', 'chisel_cli.cli', 'netft-sim', '--port',
-                                 str(_free_udp_port()), '--duration', '60'], stdout=o, stderr=e)
+                                 str(_free_udp_port()), '--duration', '60'], stdout=o, stderr=e,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         _wait_for(out, 'RDT on', proc, 30.0)
         proc.send_signal(signal.SIGUSR1)
