@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 7490000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 45878
+  message_count: 45805
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -88,29 +88,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 117
-  - topic_metadata:
-      name: /clock
-      type: rosgraph_msgs/msg/Clock
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 750
+    message_count: 55
   - topic_metadata:
       name: /chisel/drive/joint_states
       type: sensor_msgs/msg/JointState
@@ -134,6 +112,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
     message_count: 7500
   - topic_metadata:
+      name: /clock
+      type: rosgraph_msgs/msg/Clock
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+    message_count: 749
+  - topic_metadata:
       name: /chisel/force_sensor/wrench
       type: geometry_msgs/msg/WrenchStamped
       serialization_format: cdr
@@ -154,7 +154,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-    message_count: 7511
+    message_count: 7501
   - topic_metadata:
       name: /chisel/virtual_model/reference
       type: sensor_msgs/msg/JointState
@@ -253,7 +253,7 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 7490000000
-    message_count: 45878
+    message_count: 45805
   custom_data:
     chisel.controller: conventional
     chisel.source: chisel graph --mode lockstep

@@ -13,7 +13,9 @@ realtime
     makes the command jump. While the drive reports itself halted on
     ``/chisel/drive/status`` (its commands timed out, or an intruder
     publishes on the command topic) the command is zero too, and it fades in
-    once the drive follows again (docs/design.md, *Faults and restarts*).
+    once the drive follows again (docs/design.md, *Faults and restarts*). A
+    reference whose re-sync counter has changed (the model moved it onto the
+    drive) is answered with zero, and the command fades in from the next cycle.
 lockstep
     Computes step ``k`` once reference ``k``, feed-forward ``k`` and joint
     state ``k`` are all in.
@@ -79,6 +81,10 @@ class AdmittanceNode(ManagedGraphNode):
         self.watchdog_trips = 0
         self.watchdog_cycles = 0
         self.bad_messages = 0
+        #: Commands restarted because the model re-synced (the counter of its
+        #: reference; None before the first reference).
+        self.resync_restarts = 0
+        self._model_resyncs = None
         self._tripped = False
         self._trip_reason = ''
         driver_class = DRIVERS[self.mode]
@@ -146,15 +152,17 @@ class AdmittanceNode(ManagedGraphNode):
             return None, None
 
     def _on_reference(self, data):
-        # Joints: the axes at t_k, then '<axis>_next' at t_k+1 (topics.reference_joints);
-        # position, velocity and effort in one unpack.
+        # Joints: the axes at t_k, then '<axis>_next' at t_k+1, then the model's
+        # re-sync counter (topics.reference_joints); position, velocity and
+        # effort in one unpack.
         try:
             t_ns, (x_ref, v_ref, _) = self._wire.reference.decode_all(data)
         except CdrError:
             self.bad_messages += 1
             return
         n = self._num_axes
-        self.driver.input_arrived('reference', t_ns, (x_ref[:n], v_ref[:n], v_ref[n:]))
+        self.driver.input_arrived('reference', t_ns,
+                                  (x_ref[:n], v_ref[:n], v_ref[n:2 * n], x_ref[2 * n]))
 
     def _on_feedforward(self, data):
         t_ns, v = self._decode(self._wire.feedforward, data, 'velocity')
@@ -168,7 +176,16 @@ class AdmittanceNode(ManagedGraphNode):
             self.driver.state_arrived(t_ns, x_d)
 
     def compute(self, t_ns, ref, ff, x_d):
-        """Command cycle ``t_ns`` from reference, feed-forward and drive position: the one step."""
+        """Command cycle ``t_ns`` from reference, feed-forward and drive position: the one step.
+
+        ``ref`` is (position, velocity, next velocity, the model's re-sync count).
+        """
+        if ref[3] != self._model_resyncs:
+            first = self._model_resyncs is None
+            self._model_resyncs = ref[3]
+            if not first:
+                self._restart_on_resync(t_ns)
+                return
         if self._restart_lead:
             # Restarted on the current error, the leads start in their steady state.
             error = [r - d for r, d in zip(ref[0], x_d)]
@@ -196,6 +213,24 @@ class AdmittanceNode(ManagedGraphNode):
         self.pub_command.publish(command_bytes(t_ns, u, self._wire.command))
         self.cycles += 1
 
+    def _restart_on_resync(self, t_ns):
+        """Command zero and fade in from here: the model moved its reference onto the drive.
+
+        The error the law has followed is gone in one cycle, so the command of
+        this cycle is zero and the next ones fade in with the phase lead
+        restarted on the new error, as after a watchdog trip. Decided on the
+        reference sample that carries the re-sync, not on the drive's status or
+        the time since a break, which the model and this node learn at
+        different times (docs/design.md, *Faults and restarts*).
+        """
+        self.resync_restarts += 1
+        self.log.info('the model re-synced to the drive: the command fades in again',
+                      throttle_s=1.0)
+        self._engage.disengage()
+        self._restart_lead = True
+        self.pub_command.publish(command_bytes(t_ns, self._zero, self._wire.command))
+        self.cycles += 1
+
     # ---------------------------------------------------------------- watchdog
     def trip(self, t_ns, reason):
         """Command zero for cycle ``t_ns`` (stale inputs, ``reason``); fade in afterwards."""
@@ -221,6 +256,7 @@ class AdmittanceNode(ManagedGraphNode):
             values[f'latency_{key}_s'] = value
         values['engage_weight'] = self._engage.weight
         values['drive_halted_cycles'] = self.drive_halted_cycles
+        values['resync_restarts'] = self.resync_restarts
         if self.driver is None:
             return DiagnosticStatus.WARN, 'unconfigured', values
         if not self.active:

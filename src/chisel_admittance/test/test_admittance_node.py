@@ -1,8 +1,11 @@
 """The admittance node in this process (a real rclpy context, no graph needed)."""
 
+import time
 
+import numpy as np
 import pytest
 import rclpy
+import rclpy.executors
 from rclpy.parameter import Parameter
 
 
@@ -45,3 +48,56 @@ def test_live_switch_to_model_following_keeps_every_law_state(node):
     assert (node.law.mf_lead.lag_state == q_mf).all()
     result = node.set_parameters([Parameter('model_following.gain_per_s', value=-1.0)])[0]
     assert not result.successful and 'model_following.gain_per_s' in result.reason
+
+
+def _inputs(node, x_ref, resyncs, x_d=0.0):
+    """Feed one realtime cycle: drive state, reference (with its re-sync counter), feed-forward."""
+    wire, n = node._wire, node._num_axes
+    t_ns = node._now_ns()
+    node._on_state(wire.joint_states.encode(t_ns, [x_d] * n, [0.0] * n))
+    node._on_reference(wire.reference.encode(
+        t_ns, [x_ref] * n + [x_ref] * n + [float(resyncs)], [0.0] * (2 * n + 1),
+        [0.0] * (2 * n + 1)))
+    node._on_feedforward(wire.feedforward.encode(t_ns, [0.0] * (2 * n), [0.0] * (2 * n),
+                                                 [0.0] * (2 * n)))
+
+
+def test_a_resynced_reference_commands_zero_then_fades_in(node):
+    # The model re-syncs (its counter in the reference moves on) while this
+    # node thinks the loop intact: the 50 mm error it was following is gone in
+    # one cycle. The command of that cycle is zero and the next ones fade in
+    # from there, instead of the step the law alone would make.
+    from chisel_common import topics
+    from chisel_common.wire import graph_layouts
+    from sensor_msgs.msg import JointState
+    node.trigger_activate()
+    got = []
+    listener = rclpy.create_node('listener')
+    listener.create_subscription(JointState, topics.COMMAND, got.append, 1000, raw=True)
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(listener)
+    try:
+        deadline = time.monotonic() + 10.0
+        while node.pub_command.get_subscription_count() < 1 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert node.pub_command.get_subscription_count() == 1
+        for _ in range(150):  # fading in on the 50 mm error, then fully engaged
+            _inputs(node, 0.05, resyncs=4)
+        before = node.cycles
+        for _ in range(30):   # the reference on the drive, as the re-sync puts it
+            _inputs(node, 0.0, resyncs=5)
+        deadline = time.monotonic() + 10.0
+        while len(got) < 180 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+        listener.destroy_node()
+    assert before == 150 and node.cycles == 180 and len(got) == 180
+    layout = graph_layouts(3).command
+    u = np.array([layout.decode(bytes(d), 'velocity', topics.AXES)[1] for d in got])
+    # Fully engaged on the error: a command the restart must not step from.
+    assert np.abs(u[149]).min() > 0.05, u[149]
+    assert not u[150].any(), u[150]  # the re-sync's cycle: zero, a stop
+    assert node.resync_restarts == 1  # the first reference's count (4) is no re-sync
+    # Fading in from the stop on the new (zero) error: no step between commands.
+    assert np.abs(np.diff(u[150:], axis=0)).max() < 1e-3, u[150:155]

@@ -169,6 +169,8 @@ def read_run(bag_path):
     has_next = topics.next_joints(layouts.names)[0] in first['name']
     if not has_next:  # recorded before the reference carried its next state
         reference = wire.JointStateLayout(layouts.names)
+    elif topics.RESYNC_JOINT not in first['name']:  # nor its re-sync counter
+        reference = wire.JointStateLayout(layouts.names + topics.next_joints(layouts.names))
 
     def column(topic, layout):
         """Decode the topic at ``stamps``: its filled fields, each an (N, joints) array."""
@@ -187,8 +189,8 @@ def read_run(bag_path):
     run.reference_position_m[:] = position[:, :a]
     run.reference_velocity_m_s[:] = velocity[:, :a]
     if has_next:
-        run.reference_next_position_m[:] = position[:, a:]
-        run.reference_next_velocity_m_s[:] = velocity[:, a:]
+        run.reference_next_position_m[:] = position[:, a:2 * a]
+        run.reference_next_velocity_m_s[:] = velocity[:, a:2 * a]
     else:
         run.reference_next_position_m[:] = np.nan
         run.reference_next_velocity_m_s[:] = np.nan

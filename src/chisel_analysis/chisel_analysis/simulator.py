@@ -247,17 +247,18 @@ def _cycle_messages(sim, run):
     """Return ``[(topic, bytes per cycle), ...]`` of ``run``, in ``on_cycle``'s order."""
     layouts, t = sim.layouts, run.t_ns
     force = _model_force_n(sim.model, run.wrench[:, sim.columns])
-    twice = np.hstack  # the reference and the feed-forward carry both models' axes
+    twice = np.hstack  # the reference and the feed-forward carry two states' axes each
     tissue = np.column_stack([run.supported_position_m, run.contact, run.split])
     no_peak = np.zeros((run.num_samples, 2))
+    none = np.zeros((run.num_samples, 1))  # the reference's re-sync counter
     return [
         (topics.JOINT_STATES, layouts.joint_states.encode_many(t, run.drive_position_m,
                                                                run.drive_velocity_m_s)),
         (topics.WRENCH, sim.wrench_layout.encode_many(t, run.wrench)),
-        (topics.REFERENCE, layouts.reference.encode_many(
-            t, twice([run.reference_position_m, run.reference_next_position_m]),
-            twice([run.reference_velocity_m_s, run.reference_next_velocity_m_s]),
-            twice([force, force]))),
+        (topics.REFERENCE, layouts.reference.encode_many(  # no re-syncs in a simulation
+            t, twice([run.reference_position_m, run.reference_next_position_m, none]),
+            twice([run.reference_velocity_m_s, run.reference_next_velocity_m_s, none]),
+            twice([force, force, none]))),
         (topics.FEEDFORWARD, layouts.feedforward.encode_many(
             t, twice([run.feedforward_position_m, run.proper_feedforward_position_m]),
             twice([run.feedforward_velocity_m_s, run.proper_feedforward_velocity_m_s]),

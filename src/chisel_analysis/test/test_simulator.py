@@ -102,11 +102,15 @@ def test_rosbags_reads_every_message_as_the_in_process_run(tmp_path, wrench, axe
     assert {tuple(m.name) for m in msgs[topics.REFERENCE]} == {topics.reference_joints(names)}
     position, velocity = joints(topics.REFERENCE, 'position'), joints(topics.REFERENCE, 'velocity')
     equal(position[:, :a], run.reference_position_m, 'reference position')
-    equal(position[:, a:], run.reference_next_position_m, 'reference next position')
+    equal(position[:, a:2 * a], run.reference_next_position_m, 'reference next position')
     equal(velocity[:, :a], run.reference_velocity_m_s, 'reference velocity')
-    equal(velocity[:, a:], run.reference_next_velocity_m_s, 'reference next velocity')
+    equal(velocity[:, a:2 * a], run.reference_next_velocity_m_s, 'reference next velocity')
+    # The re-sync counter: a simulation never re-syncs.
+    equal(np.hstack([position[:, 2 * a:], velocity[:, 2 * a:]]), np.zeros((len(position), 2)),
+          'reference re-sync counter')
     force = run.wrench[:, [topics.WRENCH_COLUMNS[n] for n in names]]
-    equal(joints(topics.REFERENCE, 'effort'), np.hstack([force, force]), 'reference effort')
+    equal(joints(topics.REFERENCE, 'effort'), np.hstack([force, force, np.zeros((len(force), 1))]),
+          'reference effort')
     assert {tuple(m.name) for m in msgs[topics.FEEDFORWARD]} == {topics.feedforward_joints(names)}
     position = joints(topics.FEEDFORWARD, 'position')
     velocity = joints(topics.FEEDFORWARD, 'velocity')
@@ -253,10 +257,12 @@ def test_model_following_drive_is_at_the_reference_velocity_but_for_its_lead(axe
     assert np.all(np.abs(eps).max(axis=0) < 1e-3 * scale)
 
 
+@pytest.mark.parametrize('contract', ['axes', 'next'])
 @pytest.mark.parametrize('axes', [3, 5])
-def test_a_bag_without_the_next_state_still_reads(tmp_path, axes):
-    # Bags recorded before the reference carried '<axis>_next':
-    # every signal as before, the next state NaN.
+def test_a_bag_of_an_older_reference_still_reads(tmp_path, axes, contract):
+    # Bags recorded before the reference carried '<axis>_next' ('axes': every
+    # signal as before, the next state NaN), or before its re-sync counter
+    # ('next': every signal as before).
     from chisel_bag.writer import BagWriter
     from chisel_common.wire import JointStateLayout, graph_layouts
 
@@ -264,24 +270,25 @@ def test_a_bag_without_the_next_state_still_reads(tmp_path, axes):
     names = topics.joint_names(axes)
     wrench = Scenario.from_yaml(SCENARIO).samples(DT)[:300]
     bag = tmp_path / 'old'
+    kept = axes if contract == 'axes' else 2 * axes
     with BagWriter(bag, flush_interval_s=None) as writer:
         for topic in topics.GRAPH_TOPICS:
             writer.add_topic(topic, topics.TOPIC_TYPES[topic])
 
-        old_reference = JointStateLayout(names)
+        old_reference = JointStateLayout(topics.reference_joints(names)[:kept])
 
         def write(t_ns, messages):
             for topic, data in messages:
-                if topic == topics.REFERENCE:  # the old contract: the axes only
+                if topic == topics.REFERENCE:  # the old contract's joints only
                     _, fields = graph_layouts(axes).reference.decode_all(data)
-                    data = old_reference.encode(t_ns, *(f[:axes] for f in fields))
+                    data = old_reference.encode(t_ns, *(f[:kept] for f in fields))
                 writer.write(topic, data, t_ns, t_ns)
 
         run = Simulation(config).run(wrench, on_cycle=write)
     back = read_run(bag)
     assert back.num_axes == axes
     for name, expected in run.arrays().items():
-        if name.startswith('reference_next_'):
+        if name.startswith('reference_next_') and contract == 'axes':
             assert np.isnan(getattr(back, name)).all(), name
         else:
             np.testing.assert_array_equal(getattr(back, name), expected, err_msg=name)
@@ -298,6 +305,11 @@ def test_the_sample_bags_carry_the_next_state():
                                       run.reference_position_m[1:])
         np.testing.assert_array_equal(run.reference_next_velocity_m_s[:-1],
                                       run.reference_velocity_m_s[1:])
+    # And the re-sync counter (read by rosbags), which a lock-step graph never moves.
+    for name in ('default_conventional', 'default_two_dof'):
+        messages = _rosbags_messages(WORKSPACE / 'bags' / name)[topics.REFERENCE]
+        counts = {(m.name[-1], m.position[-1]) for m in messages}
+        assert counts == {(topics.RESYNC_JOINT, 0.0)}, counts
 
 
 def test_writing_and_reading_a_bag_imports_no_rclpy_and_no_message_package(tmp_path):

@@ -2,7 +2,7 @@
 
 __all__ = [
     'AXES', 'ROTATION_AXES', 'NUM_AXES_CHOICES', 'joint_names', 'feedforward_joints',
-    'reference_joints', 'next_joints', 'REFERENCE_JOINTS',
+    'reference_joints', 'next_joints', 'REFERENCE_JOINTS', 'RESYNC_JOINT',
     'WRENCH_COLUMNS', 'WRENCH', 'REFERENCE', 'FEEDFORWARD', 'TISSUE', 'COMMAND', 'JOINT_STATES',
     'CLOCK', 'DIAGNOSTICS', 'DRIVE_STATUS', 'GRAPH_TOPICS', 'TOPIC_TYPES', 'PUBLISHER_NODE',
     'FEEDFORWARD_JOINTS', 'TISSUE_JOINTS', 'SENSOR_FRAME', 'quiet',
@@ -37,9 +37,14 @@ def next_joints(names):
     return tuple(f'{a}_next' for a in names)
 
 
+#: The reference message's last pseudo-joint: its position counts the model's
+#: re-syncs to the drive (see REFERENCE_JOINTS).
+RESYNC_JOINT = 'resyncs'
+
+
 def reference_joints(names):
     """Return the reference message's joints for the axes ``names`` (see REFERENCE_JOINTS)."""
-    return tuple(names) + next_joints(names)
+    return tuple(names) + next_joints(names) + (RESYNC_JOINT,)
 
 
 WRENCH = '/chisel/force_sensor/wrench'
@@ -98,8 +103,13 @@ FEEDFORWARD_JOINTS = feedforward_joints(AXES)
 # the axis names and, under '<axis>_next', its state at t_k+1: the model has
 # already advanced it with F_k held (the cycle's ZOH step), and the
 # model-following law needs v_ref,k+1 to lead rather than lag the reference
-# (docs/design.md, *The model-following controller*). Older bags lack the
-# '_next' joints.
+# (docs/design.md, *The model-following controller*). Its last joint,
+# 'resyncs', is a counter, not an axis: its position is how often the model has
+# re-synced to the drive since it started (velocity and effort 0). A re-sync
+# moves the reference onto the drive in one cycle, and the controller restarts
+# on the sample that says so, whichever node learnt of the break first
+# (docs/design.md, *Faults and restarts*). Older bags lack the '_next' joints
+# or the counter.
 REFERENCE_JOINTS = reference_joints(AXES)
 
 # Supported object z, then the chiseling-axis situation (1 = contact, Eq 14)

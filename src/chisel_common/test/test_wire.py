@@ -211,13 +211,13 @@ def test_a_corrupt_sequence_length_is_refused_without_allocating():
 
 
 @pytest.mark.parametrize('num_axes', [3, 5])
-def test_the_reference_carries_the_axes_then_their_next_state(num_axes):
+def test_the_reference_carries_the_axes_their_next_state_and_the_resync_counter(num_axes):
     names = topics.joint_names(num_axes)
     layout = wire.graph_layouts(num_axes).reference
-    assert layout.names == names + tuple(f'{a}_next' for a in names)
+    assert layout.names == names + tuple(f'{a}_next' for a in names) + ('resyncs',)
     assert layout.fields == ('position', 'velocity', 'effort')
     # A reader that asks for the axes only (the analysis, older tools) still gets them.
-    values = [float(i) for i in range(2 * num_axes)]
+    values = [float(i) for i in range(2 * num_axes + 1)]
     data = layout.encode(T_NS, values, values, values)
     assert layout.decode(data, 'velocity', names) == (T_NS, values[:num_axes])
 

@@ -5,13 +5,15 @@ from chisel_common.wire import graph_layouts
 __all__ = ['output_bytes']
 
 
-def output_bytes(t_ns, out, layouts=graph_layouts(3)):
+def output_bytes(t_ns, out, layouts=graph_layouts(3), resyncs=0):
     """CDR bytes of the reference, feed-forward and tissue messages of one cycle.
 
     In the graph's ``layouts`` (:class:`~chisel_common.wire.GraphLayouts`):
 
     - reference: the proper model on the raw force at ``t_k``, then at ``t_k+1``
       (``<axis>_next``); effort = the raw force, held over the period, on both;
+      then the counter ``resyncs`` (position: the model's re-syncs to the drive so
+      far; velocity and effort 0);
     - feedforward: both feed-forward models on F_v (modified, then proper);
       effort = F_v;
     - tissue: supported object z, situation and split as positions;
@@ -21,9 +23,11 @@ def output_bytes(t_ns, out, layouts=graph_layouts(3)):
     f = out.force_n.tolist()
     return (
         layouts.reference.encode(
-            t_ns, out.reference_position_m.tolist() + out.reference_next_position_m.tolist(),
-            out.reference_velocity_m_s.tolist() + out.reference_next_velocity_m_s.tolist(),
-            f + f),
+            t_ns, out.reference_position_m.tolist() + out.reference_next_position_m.tolist()
+            + [float(resyncs)],
+            out.reference_velocity_m_s.tolist() + out.reference_next_velocity_m_s.tolist()
+            + [0.0],
+            f + f + [0.0]),
         layouts.feedforward.encode(
             t_ns, out.feedforward_position_m.tolist() + out.proper_feedforward_position_m.tolist(),
             out.feedforward_velocity_m_s.tolist() + out.proper_feedforward_velocity_m_s.tolist(),

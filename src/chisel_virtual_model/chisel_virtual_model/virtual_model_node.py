@@ -132,7 +132,7 @@ class VirtualModelNode(GraphNode):
         # ChiselingModel.step calls accept(): non-finite or out-of-range samples
         # are replaced by the last good one and counted (docs/design.md, Safety).
         out = model.step(force, x_d)
-        reference, feedforward, tissue = output_bytes(t_ns, out, self._wire)
+        reference, feedforward, tissue = output_bytes(t_ns, out, self._wire, self.resyncs)
         self.pub_reference.publish(reference)
         self.pub_feedforward.publish(feedforward)
         self.pub_tissue.publish(tissue)

@@ -36,15 +36,16 @@ def test_each_output_sits_in_its_joint_and_field(num_axes):
     names = topics.joint_names(num_axes)
     reference, feedforward, tissue = (
         STORE.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
-        for data in output_bytes(T_NS, out, graph_layouts(num_axes)))
+        for data in output_bytes(T_NS, out, graph_layouts(num_axes), resyncs=7))
     for msg in (reference, feedforward, tissue):
         assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == T_NS
-    assert tuple(reference.name) == names + tuple(f'{a}_next' for a in names)
+    # The axes, their next state, then the re-sync counter (a count, not an axis).
+    assert tuple(reference.name) == names + tuple(f'{a}_next' for a in names) + ('resyncs',)
     np.testing.assert_array_equal(reference.position, np.concatenate(
-        [out.reference_position_m, out.reference_next_position_m]))
+        [out.reference_position_m, out.reference_next_position_m, [7.0]]))
     np.testing.assert_array_equal(reference.velocity, np.concatenate(
-        [out.reference_velocity_m_s, out.reference_next_velocity_m_s]))
-    np.testing.assert_array_equal(reference.effort, np.concatenate([out.force_n] * 2))
+        [out.reference_velocity_m_s, out.reference_next_velocity_m_s, [0.0]]))
+    np.testing.assert_array_equal(reference.effort, np.concatenate([out.force_n] * 2 + [[0.0]]))
     assert tuple(feedforward.name) == topics.feedforward_joints(names)
     np.testing.assert_array_equal(feedforward.position, np.concatenate(
         [out.feedforward_position_m, out.proper_feedforward_position_m]))
