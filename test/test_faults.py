@@ -35,6 +35,10 @@ STOP_10_PERCENT_S = 0.020
 AT_REST_S = 0.050
 AT_REST_M_S = 1e-4
 MAX_COMMAND_STEP_M_S = 0.020
+#: Joint states further apart than this (stamps, 1 ms period) do not show the decay.
+STATES_GAP_S = 0.005
+#: The victims whose kill leaves the drive in a container with the recorder.
+DRIVE_WITH_RECORDER = ('force_sensor', 'virtual_model', 'admittance')
 NODES = ('force_sensor', 'virtual_model', 'admittance', 'drive_sim', 'recorder')
 
 # In air on x: a 1.5 N cosine at 0.5 Hz moves the chisel +-23 mm at up to
@@ -144,7 +148,7 @@ class Observer:
         sub(DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, 50)
         sub(DiagnosticStatus, topics.DRIVE_STATUS,
             lambda m: self.status.append((time.time_ns(), m.message)), status_qos())
-        self._decoded = []
+        self._decoded, self._decoded_commands = [], []
         self.values = {}
 
     def close(self):
@@ -174,14 +178,13 @@ class Observer:
 
     @property
     def commands(self):
-        """``[(received_ns, stamp_ns, velocity)]`` of the commands so far."""
+        """``[(received_ns, stamp_ns, velocity)]`` of the commands so far (each decoded once)."""
         from chisel_common.wire import graph_layouts
         layout = graph_layouts(3).command
-        out = []
-        for rx, data in self._commands:
+        for rx, data in self._commands[len(self._decoded_commands):]:
             t, u = layout.decode(data, 'velocity', topics.AXES)
-            out.append((rx, t, np.array(u)))
-        return out
+            self._decoded_commands.append((rx, t, np.array(u)))
+        return self._decoded_commands
 
     def spin(self, seconds, until=None):
         deadline = time.monotonic() + seconds
@@ -198,23 +201,9 @@ class Observer:
     def stop_times(self, t_kill_ns):
         """Return (speed at the kill, s to 10 % of it, s to rest, largest gap [s]).
 
-        From the joint states this process received. The largest gap between
-        their stamps up to the stop says whether they show the decay: a test
-        process starved of CPU misses samples (a failure message shows it).
+        From the joint states this process received (:func:`stop_times`).
         """
-        before = [np.linalg.norm(v) for t, v in self.states if t <= t_kill_ns]
-        v0 = before[-1]
-        after = [(t, np.linalg.norm(v)) for t, v in self.states if t > t_kill_ns]
-        t10 = next((t for t, s in after if s < 0.1 * v0), None)
-        rest = next((t for t, s in after if s < AT_REST_M_S), None)
-        assert t10 is not None and rest is not None, (
-            f'the drive did not stop in what this process received: {v0:.4f} m/s at the'
-            f' kill, {len(after)} joint states after it, slowest'
-            f' {min((s for _, s in after), default=float("nan")):.4f} m/s, last'
-            f' {(after[-1][0] - t_kill_ns) * 1e-6 if after else float("nan"):.1f} ms after')
-        stamps = [t_kill_ns] + [t for t, _ in after if t <= rest]
-        gap = max(b - a for a, b in zip(stamps, stamps[1:]))
-        return v0, (t10 - t_kill_ns) * 1e-9, (rest - t_kill_ns) * 1e-9, gap * 1e-9
+        return stop_times(self.states, t_kill_ns)
 
     def largest_step(self, since_ns):
         """Largest change between consecutive commands after ``since_ns``, the stops, the gaps.
@@ -253,6 +242,42 @@ class Observer:
 
     def named(self, since_ns, name):
         return [m for t, hw, m in self.messages if t > since_ns and name in m]
+
+
+def stop_times(states, t_kill_ns):
+    """Return (speed at the kill, s to 10 % of it, s to rest, largest gap [s]).
+
+    From the drive's joint states ``[(stamp_ns, velocity)]``. The largest gap
+    between their stamps up to the stop says whether they show the decay: a
+    test process starved of CPU misses samples.
+    """
+    before = [np.linalg.norm(v) for t, v in states if t <= t_kill_ns]
+    v0 = before[-1]
+    after = [(t, np.linalg.norm(v)) for t, v in states if t > t_kill_ns]
+    t10 = next((t for t, s in after if s < 0.1 * v0), None)
+    rest = next((t for t, s in after if s < AT_REST_M_S), None)
+    assert t10 is not None and rest is not None, (
+        f'the drive did not stop in these joint states: {v0:.4f} m/s at the'
+        f' kill, {len(after)} joint states after it, slowest'
+        f' {min((s for _, s in after), default=float("nan")):.4f} m/s, last'
+        f' {(after[-1][0] - t_kill_ns) * 1e-6 if after else float("nan"):.1f} ms after')
+    stamps = [t_kill_ns] + [t for t, _ in after if t <= rest]
+    gap = max(b - a for a, b in zip(stamps, stamps[1:]))
+    return v0, (t10 - t_kill_ns) * 1e-9, (rest - t_kill_ns) * 1e-9, gap * 1e-9
+
+
+def _bag_states(bag):
+    """The drive's joint states in ``bag``, read by rosbags: ``[(stamp_ns, velocity)]``."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    out = []
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == topics.JOINT_STATES]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            out.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                        np.array(msg.velocity[:3])))
+    return sorted(out, key=lambda s: s[0])
 
 
 # Whose loss the diagnostics must name: the node itself; for the container
@@ -322,6 +347,19 @@ def _run_kill_restart(graph, obs, victim, nodes=None):
      figures['commands'], figures['around_it_mm_s']) = obs.largest_step(t_restart)
     print(f'\n{figures}')
     if 'to_10_percent_s' in figures:
+        late = (figures['to_10_percent_s'] >= STOP_10_PERCENT_S
+                or figures['at_rest_s'] >= AT_REST_S)
+        if late and figures['largest_gap_s'] > STATES_GAP_S and victim in DRIVE_WITH_RECORDER:
+            # This process missed the decay (starved of CPU on a loaded box: a
+            # fresh clone once received no joint state from 0 to 98 ms after the
+            # kill), so its figures are only bounds. The recorder beside the
+            # drive has every state: judged on its bag, read by rosbags once the
+            # graph has stopped.
+            graph.stop_all()
+            figures['stop_from'] = 'bag'
+            figures.update(zip(('speed_m_s', 'to_10_percent_s', 'at_rest_s', 'largest_gap_s'),
+                               stop_times(_bag_states(graph.tmp_path / 'bag1'), t_kill)))
+            print(f'judged on the bag: {figures}')
         assert figures['to_10_percent_s'] < STOP_10_PERCENT_S, figures
         assert figures['at_rest_s'] < AT_REST_S, figures
     # Judged on the commands of the 2 s after the graph moved again (about 2000).

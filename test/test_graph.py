@@ -9,7 +9,6 @@ import pytest
 from conftest import CONFIG, EXECUTABLES, SCENARIO, WORKSPACE, spin_until
 
 from chisel_common import topics
-from chisel_common.messages import ns_from_stamp
 
 
 def test_executables_resolve_like_ros2_run():
@@ -124,24 +123,68 @@ def test_lockstep_refuses_a_clock_the_sensor_cannot_follow(processes):
 
 
 class _Recorder:
-    """Receive times and values of the command and wrench topics in the test node."""
+    """Stamps and values of the command and wrench topics in the test node.
+
+    Raw subscriptions with a deep history, decoded when asked (and each
+    message once): the test process shares two cores with four SCHED_FIFO
+    node processes, and one that falls behind two 1 kHz topics would judge
+    the graph by the messages it dropped itself.
+    """
 
     def __init__(self, node, qos):
         from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import JointState
-        self.commands = []
-        self.wrenches = []
-        node.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
-        node.create_subscription(WrenchStamped, topics.WRENCH, self._on_wrench, qos)
+
+        from chisel_common.wire import WrenchLayout, graph_layouts
+        self._command_layout = graph_layouts(3).command
+        self._wrench_layout = WrenchLayout(topics.SENSOR_FRAME)
+        self._raw = {topics.COMMAND: [], topics.WRENCH: []}
+        self._commands, self._wrenches = [], []
+        node.create_subscription(JointState, topics.COMMAND, self._raw[topics.COMMAND].append,
+                                 qos, raw=True)
+        node.create_subscription(WrenchStamped, topics.WRENCH, self._raw[topics.WRENCH].append,
+                                 qos, raw=True)
 
     # Stamps, not receive times: the test process's executor may handle a
     # backlog of one topic after the other. Sample and watchdog stamps are both
     # on the system clock.
-    def _on_command(self, msg):
-        self.commands.append((ns_from_stamp(msg.header.stamp) * 1e-9, list(msg.velocity)))
+    @property
+    def commands(self):
+        """``[(stamp_s, velocity)]`` of the commands so far."""
+        for data in self._raw[topics.COMMAND][len(self._commands):]:
+            t_ns, u = self._command_layout.decode(data, 'velocity', topics.AXES)
+            self._commands.append((t_ns * 1e-9, u))
+        return self._commands
 
-    def _on_wrench(self, msg):
-        self.wrenches.append((ns_from_stamp(msg.header.stamp) * 1e-9, msg.wrench.force.y))
+    @property
+    def wrenches(self):
+        """``[(stamp_s, fy)]`` of the wrench samples so far."""
+        for data in self._raw[topics.WRENCH][len(self._wrenches):]:
+            t_ns, w = self._wrench_layout.decode(data)
+            self._wrenches.append((t_ns * 1e-9, w[1]))
+        return self._wrenches
+
+
+class _Steps:
+    """Changes between consecutive computed commands from command ``k0`` on, counted as they come.
+
+    Zero commands are watchdog trips of the loaded 2-core pipeline (four
+    processes and the test's), not a controller switch: a ramp is judged on
+    the computed commands, between consecutive samples only (1 ms apart).
+    """
+
+    def __init__(self, rec, k0):
+        self._rec, self._k, self._last, self.values = rec, k0, None, []
+
+    def __call__(self):
+        commands = self._rec.commands
+        for t, u in commands[self._k:]:
+            if any(u):
+                if self._last is not None and abs(t - self._last[0] - 1e-3) < 1e-4:
+                    self.values.append(float(np.max(np.abs(np.subtract(u, self._last[1])))))
+                self._last = (t, u)
+        self._k = len(commands)
+        return self.values
 
 
 def _set(node, name, value):
@@ -198,7 +241,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
 
     from chisel_common.qos import realtime_qos
     qos = realtime_qos()
-    rec = _Recorder(test_node, qos)
+    rec = _Recorder(test_node, realtime_qos(1000))
     heard = {t: 0 for t in topics.GRAPH_TOPICS}
     from sensor_msgs.msg import JointState
     counters = [test_node.create_subscription(
@@ -228,7 +271,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     heard_reference = [0]
     test_node.create_subscription(
         JointState, topics.REFERENCE, lambda m: heard_reference.__setitem__(
-            0, heard_reference[0] + 1), qos)
+            0, heard_reference[0] + 1), qos, raw=True)
 
     # NaN wrench samples from a second publisher: never a NaN command.
     assert spin_until(test_node, lambda: nan_pub.get_subscription_count() >= 2, 10.0)
@@ -265,13 +308,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     res = _set(test_node, ('admittance', 'controller'), 'conventional')
     assert res.successful, res.reason
 
-    def steps():
-        # Zero commands are watchdog trips of the loaded 2-core pipeline (four
-        # processes and this one), not the switch: the ramp is judged on the
-        # computed commands, between consecutive samples only (1 ms apart).
-        computed = [c for c in rec.commands[k0:] if any(c[1])]
-        return [np.max(np.abs(np.subtract(b[1], a[1]))) for a, b in zip(computed, computed[1:])
-                if abs(b[0] - a[0] - 1e-3) < 1e-4]
+    steps = _Steps(rec, k0)
     # A wait, not a speed figure: on a loaded box the five processes drop cycles and
     # trip watchdogs, and 30 consecutive computed pairs may take a while (a fresh
     # clone once had 12 after 5 s, another 28 after 20 s while a simulation took one
@@ -282,7 +319,7 @@ def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     # feedback term at once. Per cycle the blend moves by dt/switch_ramp_s.
     assert max(steps()) < 0.01, max(steps())
     for controller in ('model_following', 'two_dof'):
-        k0 = len(rec.commands)
+        steps = _Steps(rec, len(rec.commands))
         res = _set(test_node, ('admittance', 'controller'), controller)
         assert res.successful, res.reason
         assert spin_until(test_node, lambda: len(steps()) > 30, wait_s), len(steps())

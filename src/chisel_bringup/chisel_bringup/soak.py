@@ -140,6 +140,10 @@ def _num(status, key):
         return None
 
 
+#: The nodes whose diagnostics give an interval's figures (:func:`_sample`).
+_INTERVAL_NODES = ('force_sensor', 'drive_sim', 'admittance')
+
+
 def _rate(now, before, node, key):
     """Count increase per second of ``node``'s ``key`` between two snapshots."""
     a, b = before.get(node), now.get(node)
@@ -326,11 +330,16 @@ def run_soak(config, scenario, out_dir, *, duration_s, interval_s=60.0, shape='c
         runner.start()
         started.wait()
         pids = {name: p.pid for name, p in procs.items()}
-        # The run starts with the first sample (the sensor's diagnostics say so).
+        # The run starts with the first sample (the sensor's diagnostics say so),
+        # once every node an interval's figures come from has been heard: on a
+        # slow machine the drive's first diagnostics can come seconds after the
+        # sensor's, and an interval without a snapshot to start from has no rate.
         deadline = time.monotonic() + 60.0
         while runner.is_alive() and time.monotonic() < deadline:
-            status = listener.snapshot().get('force_sensor')
-            if status is not None and (_num(status, 'samples') or 0) > 0:
+            snapshot = listener.snapshot()
+            status = snapshot.get('force_sensor')
+            if status is not None and (_num(status, 'samples') or 0) > 0 \
+                    and all(n in snapshot for n in _INTERVAL_NODES):
                 break
             time.sleep(0.05)
         else:
