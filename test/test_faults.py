@@ -340,7 +340,10 @@ def _run_kill_restart(graph, obs, victim, nodes=None):
         assert obs.spin(30.0, obs.recording), 'the restarted recorder never recorded'
     assert obs.spin(30.0, lambda: any(rx > t_restart for rx, _ in obs._commands[-10:])), \
         'no command reached the test after the restart'
-    assert obs.spin(30.0, lambda: obs.moving(0.03, since_ns=time.time_ns() - 50_000_000)), \
+    # Moving on a joint state stamped after the restart (the drive was at rest
+    # then): this process's wall clock would not do, as a process lagging
+    # behind its subscriptions sees every state later than 50 ms after its stamp.
+    assert obs.spin(30.0, lambda: obs.moving(0.03, since_ns=t_restart)), \
         f'{victim}: the graph did not resume: {obs.status[-3:]} {obs.messages[-3:]}'
     obs.spin(2.0)
     (figures['largest_step_m_s'], figures['safety_stops'], figures['gaps'],
