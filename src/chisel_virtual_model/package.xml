@@ -14,6 +14,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>rclpy</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
 
   <export>

@@ -35,6 +35,8 @@ _ZERO3 = [0.0] * 3
 _ZERO6 = [0.0] * 6
 #: The floor runs the graph's three-axis layouts.
 _LAYOUTS = graph_layouts(3)
+#: A reference of zeros: the axes, their next state and the re-sync counter.
+_ZERO_REFERENCE = [0.0] * len(_LAYOUTS.reference.names)
 
 
 class _FloorNode(GraphNode):
@@ -120,7 +122,8 @@ class FloorModel(_FloorNode):
         self._last_arrival = now
         t_ns = stamp_ns(data)
         reference, feedforward, tissue = self._pubs
-        reference.publish(_LAYOUTS.reference.encode(t_ns, _ZERO6, _ZERO6, _ZERO6))
+        reference.publish(_LAYOUTS.reference.encode(t_ns, _ZERO_REFERENCE, _ZERO_REFERENCE,
+                                                    _ZERO_REFERENCE))
         feedforward.publish(_LAYOUTS.feedforward.encode(t_ns, _ZERO6, _ZERO6, _ZERO6))
         tissue.publish(_LAYOUTS.tissue.encode(t_ns, _ZERO3, _ZERO3))
         self.stats['cycles'] += 1
