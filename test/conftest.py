@@ -14,6 +14,7 @@ import time
 import pytest
 import yaml
 
+from chisel_common import testing
 from chisel_common.testing import claim_dds_domain
 
 WORKSPACE = Path(__file__).resolve().parents[1]
@@ -38,9 +39,8 @@ def sigint_interrupts():
     test &`` in a script), the run inherits SIGINT ignored, and so would every
     node and ``chisel`` process a test starts and stops with SIGINT.
     """
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, previous)
+    with testing.sigint_interrupts():
+        yield
 
 
 @pytest.fixture(scope='session', autouse=True)

@@ -198,13 +198,6 @@ class Observer:
         """True once the drive has measured more than ``speed`` [m/s] after ``since_ns``."""
         return any(t > since_ns and np.linalg.norm(v) > speed for t, v in self.states[-50:])
 
-    def stop_times(self, t_kill_ns):
-        """Return (speed at the kill, s to 10 % of it, s to rest, largest gap [s]).
-
-        From the joint states this process received (:func:`stop_times`).
-        """
-        return stop_times(self.states, t_kill_ns)
-
     def largest_step(self, since_ns):
         """Largest change between consecutive commands after ``since_ns``, the stops, the gaps.
 
@@ -325,7 +318,7 @@ def _run_kill_restart(graph, obs, victim, nodes=None):
         assert obs.moving(0.02, since_ns=t_kill + 500_000_000)
     else:
         figures.update(zip(('speed_m_s', 'to_10_percent_s', 'at_rest_s', 'largest_gap_s'),
-                           obs.stop_times(t_kill)))
+                           stop_times(obs.states, t_kill)))
     if victim in LOST_NAME:
         assert obs.wait_named(t_kill, LOST_NAME[victim]), \
             f'no diagnostics named {LOST_NAME[victim]}: {obs.messages[-5:]}'

@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from chisel_common import topics
+from chisel_common.testing import free_udp_port
 
 from conftest import CONFIG, WORKSPACE, stop_process
 
@@ -26,12 +27,6 @@ COUNTS_PER_TORQUE = 500_000.0
 #: The summary line ``chisel netft-sim`` prints when it stops.
 SIM_TALLY = re.compile(r'(\d+) records sent \(last sequence (\d+), (\d+) dropped,'
                        r' (\d+) sent late\)')
-
-
-def _free_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(('127.0.0.1', 0))
-        return sock.getsockname()[1]
 
 
 def _chisel():
@@ -43,7 +38,7 @@ class NetFT:
     """``chisel netft-sim`` as a process, started and waited for."""
 
     def __init__(self, tmp_path, *args):
-        self.port = _free_port()
+        self.port = free_udp_port()
         self.log = tmp_path / 'netft_sim.log'
         self.proc = subprocess.Popen(
             [_chisel(), 'netft-sim', '--port', str(self.port),
@@ -362,7 +357,7 @@ def test_a_silent_sensor_stops_the_drive(tmp_path, observer):
 
 
 def test_a_sensor_that_never_answers_is_one_line_and_no_wrench(tmp_path, observer):
-    graph = Graph(tmp_path, _free_port())
+    graph = Graph(tmp_path, free_udp_port())
     try:
         log = graph.start('force_sensor')
         assert observer.spin(30.0, lambda: 'never answered' in log.read_text())

@@ -1,11 +1,8 @@
 """The admittance node in this process (a real rclpy context, no graph needed)."""
 
-import time
-
 import numpy as np
 import pytest
 import rclpy
-import rclpy.executors
 from rclpy.parameter import Parameter
 
 
@@ -68,30 +65,19 @@ def test_a_resynced_reference_commands_zero_then_fades_in(node):
     # one cycle. The command of that cycle is zero and the next ones fade in
     # from there, instead of the step the law alone would make.
     from chisel_common import topics
+    from chisel_common.testing import RawListener
     from chisel_common.wire import graph_layouts
     from sensor_msgs.msg import JointState
     node.trigger_activate()
-    got = []
-    listener = rclpy.create_node('listener')
-    listener.create_subscription(JointState, topics.COMMAND, got.append, 1000, raw=True)
-    executor = rclpy.executors.SingleThreadedExecutor()
-    executor.add_node(listener)
-    try:
-        deadline = time.monotonic() + 10.0
-        while node.pub_command.get_subscription_count() < 1 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-        assert node.pub_command.get_subscription_count() == 1
+    with RawListener(JointState, topics.COMMAND) as listener:
+        assert listener.wait_for(lambda: node.pub_command.get_subscription_count() == 1)
         for _ in range(150):  # fading in on the 50 mm error, then fully engaged
             _inputs(node, 0.05, resyncs=4)
         before = node.cycles
         for _ in range(30):   # the reference on the drive, as the re-sync puts it
             _inputs(node, 0.0, resyncs=5)
-        deadline = time.monotonic() + 10.0
-        while len(got) < 180 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-    finally:
-        executor.shutdown()
-        listener.destroy_node()
+        listener.wait_for(lambda: len(listener.messages) >= 180)
+    got = listener.messages
     assert before == 150 and node.cycles == 180 and len(got) == 180
     layout = graph_layouts(3).command
     u = np.array([layout.decode(bytes(d), 'velocity', topics.AXES)[1] for d in got])

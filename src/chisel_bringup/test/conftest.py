@@ -1,9 +1,8 @@
 """Shared fixture of the chisel_bringup tests: SIGINT as a terminal delivers it."""
 
-import signal
-
 import pytest
 
+from chisel_common import testing
 from chisel_common.testing import claim_dds_domain
 
 claim_dds_domain()  # this suite's own DDS domain, before any node starts
@@ -17,6 +16,5 @@ def sigint_interrupts():
     (``nohup make test &`` in a script) inherits SIGINT ignored, and Python
     then installs no handler: the tests of what a SIGINT does would see none.
     """
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, previous)
+    with testing.sigint_interrupts():
+        yield

@@ -10,6 +10,8 @@ import time
 
 import pytest
 
+from chisel_common.testing import default_sigint
+
 from chisel_bringup.supervise import (cpu_time_s, polled, signals_deferred, sigterm_raises,
                                       stop_processes)
 
@@ -52,7 +54,7 @@ def test_stop_processes_interrupts_then_kills():
     # (a shell without job control hands it ignored, and an ignored signal stays
     # ignored across exec): the test is of stop_processes, not of its caller.
     polite = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'],
-                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                              preexec_fn=default_sigint)
     deaf = subprocess.Popen([sys.executable, '-c', 'import signal, time\n'
                              'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
                              'print("ready", flush=True)\ntime.sleep(60)'],
@@ -71,7 +73,7 @@ def test_stop_processes_ends_where_a_signal_left_the_waitpid_lock_taken():
     # Popen._internal_poll): the lock taken, by nobody. Seen once as a
     # `chisel graph --netns` that never ended after SIGTERM.
     child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'],
-                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                             preexec_fn=default_sigint)
     assert child._waitpid_lock.acquire(False)
     done = threading.Event()
 

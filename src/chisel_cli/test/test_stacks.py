@@ -1,18 +1,12 @@
 """``kill -USR1`` on a running ``chisel``: every thread's stack on stderr, and the run goes on."""
 
 import signal
-import socket
 import subprocess
 import sys
 import time
 
 from chisel_cli.cli import stacks_on_sigusr1
-
-
-def _free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(('127.0.0.1', 0))
-        return sock.getsockname()[1]
+from chisel_common.testing import default_sigint, free_udp_port
 
 
 def _wait_for(path, text, proc, timeout_s):
@@ -31,8 +25,8 @@ def test_sigusr1_writes_the_stacks_and_the_command_goes_on(tmp_path):
     # across exec): the test is of the stack dump, not of its caller.
     with open(out, 'w') as o, open(err, 'w') as e:
         proc = subprocess.Popen([sys.executable, '-m', 'chisel_cli.cli', 'netft-sim', '--port',
-                                 str(_free_udp_port()), '--duration', '60'], stdout=o, stderr=e,
-                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                                 str(free_udp_port()), '--duration', '60'], stdout=o, stderr=e,
+                                preexec_fn=default_sigint)
     try:
         _wait_for(out, 'RDT on', proc, 30.0)
         proc.send_signal(signal.SIGUSR1)

@@ -10,17 +10,31 @@ Test sessions that talk DDS must not hear each other: ``colcon test`` runs two
 packages' suites at once, and two people (or a fresh clone and a hand-run test)
 may run suites side by side on one machine. :func:`claim_dds_domain` gives the
 calling process a ``ROS_DOMAIN_ID`` no other claiming process holds.
+
+A node test in one process (the node's callbacks called by hand) reads what
+the node published with :class:`RawListener`, over real DDS.
+
+A run started in the background by a shell without job control (``nohup make
+test &`` in a script) inherits SIGINT ignored, and so would every process it
+starts: :func:`sigint_interrupts` (a session's) and :func:`default_sigint` (a
+child's ``preexec_fn``) put SIGINT back to its default for tests of what a
+SIGINT does. :func:`free_udp_port` gives a loopback UDP port for a test's
+sockets.
 """
 
+import contextlib
 import fcntl
 import os
 from pathlib import Path
 import random
+import signal
+import socket
 import tempfile
 
 import numpy as np
 
-__all__ = ['claim_dds_domain', 'held_input_response']
+__all__ = ['RawListener', 'claim_dds_domain', 'default_sigint', 'free_udp_port',
+           'held_input_response', 'sigint_interrupts']
 
 # (domain, open lock file descriptor) of this process, once claimed.
 _CLAIMED = []
@@ -87,3 +101,64 @@ def claim_dds_domain(first=100, last=199, lock_dir=None):
         return domain
     raise RuntimeError(f'no free DDS domain in {first}-{last}: every lock in {directory}'
                        ' is held')
+
+
+class RawListener:
+    """A node of rclpy's default context that keeps one topic's messages as bytes.
+
+    For tests that drive a node in the same process: ``wait_for`` spins the
+    listener until a condition holds (the node's publisher matched, enough
+    messages in ``messages``). rclpy is imported here, so this module stays
+    usable without it. A context manager: leaving it destroys the node.
+    """
+
+    def __init__(self, msg_type, topic, depth=1000):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        #: The serialized messages received so far, in order.
+        self.messages = []
+        self._node = rclpy.create_node('listener')
+        self._node.create_subscription(msg_type, topic, self.messages.append, depth, raw=True)
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self._node)
+
+    def wait_for(self, condition, timeout_s=10.0):
+        """Spin until ``condition()`` is true or ``timeout_s`` passed; return ``condition()``."""
+        import time
+        deadline = time.monotonic() + timeout_s
+        while not condition() and time.monotonic() < deadline:
+            self._executor.spin_once(timeout_sec=0.01)
+        return condition()
+
+    def close(self):
+        """Stop spinning and destroy the node."""
+        self._executor.shutdown()
+        self._node.destroy_node()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+@contextlib.contextmanager
+def sigint_interrupts():
+    """Give SIGINT Python's default handler while inside (and so its children's default)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def default_sigint():
+    """Set SIGINT to its default action: a child's ``preexec_fn``, whatever the parent's."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def free_udp_port():
+    """Return a UDP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(('127.0.0.1', 0))
+        return sock.getsockname()[1]

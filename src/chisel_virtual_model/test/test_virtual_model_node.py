@@ -5,10 +5,10 @@ import time
 import numpy as np
 import pytest
 import rclpy
-import rclpy.executors
 from sensor_msgs.msg import JointState
 
 from chisel_common import topics
+from chisel_common.testing import RawListener
 from chisel_common.wire import WrenchLayout, graph_layouts
 
 
@@ -28,11 +28,6 @@ def test_a_resync_moves_the_reference_onto_the_drive_and_counts_in_it(node):
     # A break longer than resync_gap_s (50 ms, here the sensor silent for
     # 80 ms) re-syncs the models to the drive: the reference of that cycle
     # sits on the drive's position and its counter says so, once.
-    got = []
-    listener = rclpy.create_node('listener')
-    listener.create_subscription(JointState, topics.REFERENCE, got.append, 1000, raw=True)
-    executor = rclpy.executors.SingleThreadedExecutor()
-    executor.add_node(listener)
     wire, wrench = graph_layouts(3), WrenchLayout(topics.SENSOR_FRAME)
 
     def cycle(x_d, fx):
@@ -40,21 +35,15 @@ def test_a_resync_moves_the_reference_onto_the_drive_and_counts_in_it(node):
         node._on_state(wire.joint_states.encode(t_ns, x_d, [0.0] * 3))
         node._on_wrench(wrench.encode(t_ns, [fx, 0.0, 0.0, 0.0, 0.0, 0.0]))
 
-    try:
-        deadline = time.monotonic() + 10.0
-        while node.pub_reference.get_subscription_count() < 1 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
+    with RawListener(JointState, topics.REFERENCE) as listener:
+        assert listener.wait_for(lambda: node.pub_reference.get_subscription_count() == 1)
         for _ in range(100):  # 2 N on x in air: the reference moves off the drive at 0
             cycle([0.0, 0.0, 0.0], 2.0)
         time.sleep(0.08)
         for _ in range(20):   # the drive is elsewhere now
             cycle([0.003, 0.0, 0.0], 2.0)
-        deadline = time.monotonic() + 10.0
-        while len(got) < 120 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-    finally:
-        executor.shutdown()
-        listener.destroy_node()
+        listener.wait_for(lambda: len(listener.messages) >= 120)
+    got = listener.messages
     assert len(got) == 120
     names = topics.reference_joints(topics.AXES)
     layout = graph_layouts(3).reference
