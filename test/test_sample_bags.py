@@ -38,3 +38,25 @@ def test_sample_bags_show_the_paper_result():
     run = read_run(BAGS / 'default_two_dof')
     assert run.axis_names == topics.AXES + topics.ROTATION_AXES
     assert 0.001 < abs(run.drive_position_m[:, 3:]).max() < 0.2
+
+
+@pytest.mark.parametrize('name, controller', [('default_conventional', 'conventional'),
+                                              ('default_two_dof', 'two_dof')])
+def test_sample_bags_are_what_the_simulator_computes_now(name, controller):
+    # `make bags` records the lock-step graph, which equals the simulator bit
+    # for bit: a change that moves any signal must record the bags again (they
+    # were stale from 96e1585 until e50adf6, and no test said so).
+    import numpy as np
+
+    from chisel_analysis.config import load_config
+    from chisel_analysis.run_data import read_run
+    from chisel_analysis.simulator import Simulation
+    from chisel_force_sensor.scenario import Scenario
+    root = BAGS.parent
+    bag = read_run(BAGS / name)
+    config = load_config(root / 'config' / 'chisel.yaml',
+                         {'admittance': {'controller': controller}}, axes=bag.num_axes)
+    wrench = Scenario.from_yaml(root / 'config' / 'scenarios' / 'default.yaml').samples(0.001)
+    run = Simulation(config).run(wrench[:bag.num_samples])
+    for key, expected in run.arrays().items():
+        np.testing.assert_array_equal(bag.arrays()[key], expected, err_msg=key)
