@@ -14,7 +14,6 @@
   <exec_depend>chisel_admittance</exec_depend>
   <exec_depend>chisel_drive_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pil</exec_depend>

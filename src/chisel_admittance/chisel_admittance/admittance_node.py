@@ -47,6 +47,7 @@ from chisel_common.sync import HaltWatch, StampJoin
 from chisel_common.wire import CdrError, graph_layouts
 
 from .engage import EngageRamp
+from .law_kernel import law_core
 from .messages import command_bytes
 from .parameters import ADMITTANCE_PARAMETERS, make_admittance_law
 
@@ -67,6 +68,9 @@ class AdmittanceNode(ManagedGraphNode):
     def __init__(self, process_context=None, **kwargs):
         super().__init__('admittance', process_context, **kwargs)
         self.law = None
+        #: What runs :attr:`law`'s cycle: its compiled kernel, or the law itself
+        #: (:func:`~chisel_admittance.law_kernel.law_core`).
+        self.core = None
         self.driver = None
         self.pub_command = None
         self.params = ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
@@ -136,6 +140,10 @@ class AdmittanceNode(ManagedGraphNode):
             law.copy_state_from(old)
             law.select(values['controller'])
         self.law = law
+        core = law_core(law)
+        if core.kind == 'python' and (self.core is None or self.core.kind != 'python'):
+            self.log.warning(f'compiled law unavailable ({core.reason}): the Python law runs')
+        self.core = core
         if changed and 'engage_ramp_s' in changed:
             weight = self._engage.weight
             self._engage = EngageRamp(values['engage_ramp_s'], values['control_period_s'])
@@ -192,9 +200,8 @@ class AdmittanceNode(ManagedGraphNode):
             if all(map(math.isfinite, error)):
                 self.law.restart(error)
                 self._restart_lead = False
-        cmd = self.law.step(ref[0], x_d, ff[0], ff[1], ref[1], ref[2])
-        u = cmd.velocity_m_s.tolist()
-        if cmd.rejected or not all(map(math.isfinite, u)):
+        u, rejected = self.core.command(ref[0], x_d, ff[0], ff[1], ref[1], ref[2])
+        if rejected or not all(map(math.isfinite, u)):
             self.rejected_inputs += 1
             u = self._zero
             self.log.warning('non-finite controller input: command zero', throttle_s=1.0)
@@ -246,7 +253,7 @@ class AdmittanceNode(ManagedGraphNode):
 
     # ---------------------------------------------------------------- health
     def _health(self):
-        values = {'mode': self.mode, 'controller': self.law.controller,
+        values = {'mode': self.mode, 'controller': self.law.controller, 'core': self.core.kind,
                   'blend': self.law.blend, 'cycles': self.cycles,
                   'weights': ' '.join(f'{w:.3f}' for w in self.law.weights),
                   'rejected_inputs': self.rejected_inputs,

@@ -8,35 +8,18 @@ coefficients) are copied out once by :func:`pack`, so the Python cores stay
 the one source of the discretization and the reference the compiled cycle
 must equal to 1e-12 (src/chisel_analysis/test/test_compiled.py).
 
-numba is an optional, heavy dependency: it is imported here only, and
-:func:`available` says whether it can be used (``CHISEL_NUMBA=0`` in the
-environment disables it); without it the simulator runs the Python cores.
+numba is an optional, heavy dependency, imported through
+:mod:`chisel_common.jit`: :func:`available` says whether it can be used
+(``CHISEL_NUMBA=0`` in the environment disables it); without it the simulator
+runs the Python cores.
 """
-
-import os
 
 import numpy as np
 
+from chisel_common.jit import available, njit, unavailable_reason
+
 __all__ = ['available', 'unavailable_reason', 'Packed', 'pack', 'supports', 'ensure_compiled',
            'out_columns', 'STATE_ROWS']
-
-try:  # numba: heavy and optional (the nodes and a plain install run without it)
-    if os.environ.get('CHISEL_NUMBA', '1') == '0':
-        raise ImportError('CHISEL_NUMBA=0 in the environment')
-    from numba import njit
-    _IMPORT_ERROR = None
-except ImportError as exc:  # the Python cores are the fallback
-    njit, _IMPORT_ERROR = None, exc
-
-
-def available():
-    """Return True when numba can be imported (and is not disabled)."""
-    return _IMPORT_ERROR is None
-
-
-def unavailable_reason():
-    """Return why numba cannot be used (a one-line string), or '' when it can."""
-    return '' if _IMPORT_ERROR is None else f'{type(_IMPORT_ERROR).__name__}: {_IMPORT_ERROR}'
 
 
 #: Rows of the per-axis state matrix ``vec`` (shape (len, A)).
