@@ -16,6 +16,7 @@ runs the Python cores.
 
 import numpy as np
 
+from chisel_admittance.law_kernel import LAW_ROWS, law_cycle, law_parameters
 from chisel_common.jit import available, njit, unavailable_reason
 
 __all__ = ['available', 'unavailable_reason', 'Packed', 'pack', 'supports', 'ensure_compiled',
@@ -28,11 +29,12 @@ STATE_ROWS = ('low_pass', 'last_force', 'lead_q', 'mf_q', 'drive_x', 'drive_v', 
 # Scalar state ``sc``: blow in progress, blow peak, z, split, last drive
 # position on the chiseling axis, in cut, rejected samples, last cycle in contact.
 _SC = 8
-# Rows of the per-axis parameter matrix ``pax``.
-_PAX = ('lp_a', 'lp_b', 'input_limit', 'cmd_limit', 'lead_direct', 'lead_lag', 'lead_a',
-        'lead_b', 'mf_direct', 'mf_lag', 'mf_a', 'mf_b', 'inv_c0', 'inv_c1', 'drv_a', 'drv_bv',
-        'drv_cxv', 'drv_bx', 'drv_lo', 'drv_hi', 'drv_limit', 'wall_lo', 'wall_hi', 'mf_int',
-        'mf_speed')
+# Rows of the per-axis parameter matrix ``pax``: the model's and the drive's,
+# then from row 12 the law's (chisel_admittance.law_kernel.LAW_ROWS), which
+# the law's kernel reads as its own matrix.
+_PAX = ('lp_a', 'lp_b', 'input_limit', 'drv_a', 'drv_bv', 'drv_cxv', 'drv_bx', 'drv_lo',
+        'drv_hi', 'drv_limit', 'wall_lo', 'wall_hi') + LAW_ROWS
+_LAW_ROW0 = 12
 P = {name: i for i, name in enumerate(_PAX)}
 # Scalar parameters ``psc``.
 _PSC = ('axis', 'dt', 'dead_band', 'hysteresis', 'width', 'slope', 'offset', 'tolerance',
@@ -141,27 +143,15 @@ def pack(sim):
     vec[1] = model.last_force
     pax[P['input_limit']] = model._limits
     laws = getattr(law, 'laws', (law,))
+    pax[_LAW_ROW0:], has_mf = law_parameters(law)
     start = 0
     for group in laws:
         idx = list(range(start, start + group.num_axes))
         start += group.num_axes
-        lead = group.phase_lead
-        pax[P['cmd_limit'], idx] = group.velocity_limit
-        pax[P['lead_direct'], idx] = lead.gain_per_s * lead.alpha
-        pax[P['lead_lag'], idx] = lead.gain_per_s * (1.0 - lead.alpha)
-        pax[P['lead_a'], idx], pax[P['lead_b'], idx] = lead._a, lead._b
-        vec[2, idx] = lead.q
+        vec[2, idx] = group.phase_lead.q
         if group.mf_lead is not None:
-            mf = group.mf_lead
-            pax[P['mf_direct'], idx] = mf.gain_per_s * mf.alpha
-            pax[P['mf_lag'], idx] = mf.gain_per_s * (1.0 - mf.alpha)
-            pax[P['mf_a'], idx], pax[P['mf_b'], idx] = mf._a, mf._b
-            pax[P['mf_int'], idx] = mf.gain_per_s * mf.integral_per_s
-            pax[P['mf_speed'], idx] = group.integral_speed
-            vec[3, idx] = mf.q
-            vec[7, idx] = mf.s
-            pax[P['inv_c0'], idx] = [c[0] for c in group.drive_inverse._coef]
-            pax[P['inv_c1'], idx] = [c[1] for c in group.drive_inverse._coef]
+            vec[3, idx] = group.mf_lead.q
+            vec[7, idx] = group.mf_lead.s
     for i, (da, bv, cxv, bx, lo, hi) in enumerate(drive._coef):
         pax[P['drv_a']:P['drv_limit'], i] = (da, bv, cxv, bx, lo, hi)
     pax[P['drv_limit']] = drive._limits
@@ -185,7 +175,7 @@ def pack(sim):
     psc[S['entry_lag']] = model.entry_sync_lag_s or 0.0
     psc[S['torque_limit']] = model.rotation.torque_limit_nm if model.rotation else 0.0
     psc[S['w2']], psc[S['wc']], psc[S['wm']] = laws[0].weights
-    psc[S['has_mf']] = float(all(g.mf_lead is not None for g in laws))
+    psc[S['has_mf']] = float(has_mf)
     psc[S['num_translations']] = nt
     return p
 
@@ -196,10 +186,10 @@ def _advance_models(ms, coef, pax, m, lo_axis, hi_axis, force, contact, anchor_i
         x = ms[m, i]
         anchor = anchor_in[i]
         situation = 1 if contact[i] else 0
-        if x > pax[22, i]:
-            anchor, situation = pax[22, i], 2
-        elif x < pax[21, i]:
-            anchor, situation = pax[21, i], 2
+        if x > pax[11, i]:
+            anchor, situation = pax[11, i], 2
+        elif x < pax[10, i]:
+            anchor, situation = pax[10, i], 2
         c = coef[m, i, situation]
         e = x - anchor
         v = ms[3 + m, i]
@@ -303,41 +293,16 @@ def _cycle(sample, dist, ms, vec, sc, coef, pax, psc, columns, out):
     o += 9 * a
     out[o], out[o + 1], out[o + 2], out[o + 3] = sc[2], 1.0 if contact else 0.0, sc[3], peak
     o += 4
-    # The law (AdmittanceLaw.step_values per group; StackedLaw's one check).
+    # The law: the admittance node's own kernel (chisel_admittance.law_kernel).
     x_ref = out[6 + a:6 + 2 * a]
     v_ref = out[6 + 2 * a:6 + 3 * a]
     v_next = out[6 + 4 * a:6 + 5 * a]
     v_ff = out[6 + 6 * a:6 + 7 * a]
     v_ffp = out[6 + 8 * a:6 + 9 * a]
     has_mf = psc[13] != 0.0
-    finite = True
-    for i in range(a):
-        if not (np.isfinite(x_ref[i]) and np.isfinite(x_d[i]) and np.isfinite(v_ff[i])
-                and np.isfinite(v_ffp[i])):
-            finite = False
-        if has_mf and not (np.isfinite(v_ref[i]) and np.isfinite(v_next[i])):
-            finite = False
-    w2, wc, wm = psc[10], psc[11], psc[12]
     cmd = np.zeros(a)
-    if finite:
-        for i in range(a):
-            e = x_ref[i] - x_d[i]
-            feedback = w2 * (pax[4, i] * e + pax[5, i] * vec[2, i])
-            unlimited = w2 * v_ff[i] + wc * v_ffp[i]
-            if has_mf:
-                inverse = pax[12, i] * v_next[i] - pax[13, i] * v_ref[i]
-                unlimited = unlimited + wm * inverse
-                feedback = feedback + wm * (pax[8, i] * e + pax[9, i] * vec[3, i]
-                                            + pax[23, i] * vec[7, i])
-            unlimited = unlimited + feedback
-            cmd[i] = min(max(unlimited, -pax[3, i]), pax[3, i])
-            if has_mf:
-                vec[3, i] = pax[10, i] * vec[3, i] + pax[11, i] * e
-                if pax[23, i] != 0.0:  # PhaseLead.advance: anti-windup, the weight
-                    hold = abs(unlimited) > pax[3, i] or abs(v_ref[i]) > pax[24, i]
-                    g = 0.0 if hold else wm
-                    vec[7, i] = vec[7, i] + g * dt * e
-            vec[2, i] = pax[6, i] * vec[2, i] + pax[7, i] * e
+    law_cycle(x_ref, x_d, v_ff, v_ffp, v_ref, v_next, vec[2], vec[3], vec[7], pax[12:],
+              psc[10], psc[11], psc[12], has_mf, cmd)
     out[o:o + a] = cmd
     out[o + a:o + 2 * a] = x_d
     out[o + 2 * a:o + 3 * a] = v_d
@@ -346,16 +311,16 @@ def _cycle(sample, dist, ms, vec, sc, coef, pax, psc, columns, out):
         u = cmd[i]
         if not np.isfinite(u):
             u = 0.0
-        lim = pax[20, i]
+        lim = pax[9, i]
         if abs(u) > lim:
             u = lim if u > 0.0 else -lim
         total = u + dist[i]
-        x = vec[4, i] + pax[16, i] * vec[5, i] + pax[17, i] * total
-        v = pax[14, i] * vec[5, i] + pax[15, i] * total
-        if x < pax[18, i]:
-            x, v = pax[18, i], max(v, 0.0)
-        elif x > pax[19, i]:
-            x, v = pax[19, i], min(v, 0.0)
+        x = vec[4, i] + pax[5, i] * vec[5, i] + pax[6, i] * total
+        v = pax[3, i] * vec[5, i] + pax[4, i] * total
+        if x < pax[7, i]:
+            x, v = pax[7, i], max(v, 0.0)
+        elif x > pax[8, i]:
+            x, v = pax[8, i], min(v, 0.0)
         vec[4, i], vec[5, i] = x, v
 
 
