@@ -8,6 +8,10 @@ __all__ = ['output_bytes']
 def output_bytes(t_ns, out, layouts=graph_layouts(3), resyncs=0):
     """CDR bytes of the reference, feed-forward and tissue messages of one cycle.
 
+    ``out``: a :class:`~chisel_virtual_model.chiseling.ModelOutput` (arrays),
+    or the compiled cycle's :class:`~chisel_virtual_model.model_kernel.ModelValues`
+    (lists of the same fields).
+
     In the graph's ``layouts`` (:class:`~chisel_common.wire.GraphLayouts`):
 
     - reference: the proper model on the raw force at ``t_k``, then at ``t_k+1``
@@ -19,18 +23,21 @@ def output_bytes(t_ns, out, layouts=graph_layouts(3), resyncs=0):
     - tissue: supported object z, situation and split as positions;
       effort[0] = peak of a blow ending now.
     """
-    f_v = out.filtered_force_n.tolist()
-    f = out.force_n.tolist()
+    def floats(values):  # a ModelOutput's arrays, or a compiled cycle's lists
+        return values if isinstance(values, list) else values.tolist()
+
+    f_v = floats(out.filtered_force_n)
+    f = floats(out.force_n)
     return (
         layouts.reference.encode(
-            t_ns, out.reference_position_m.tolist() + out.reference_next_position_m.tolist()
+            t_ns, floats(out.reference_position_m) + floats(out.reference_next_position_m)
             + [float(resyncs)],
-            out.reference_velocity_m_s.tolist() + out.reference_next_velocity_m_s.tolist()
+            floats(out.reference_velocity_m_s) + floats(out.reference_next_velocity_m_s)
             + [0.0],
             f + f + [0.0]),
         layouts.feedforward.encode(
-            t_ns, out.feedforward_position_m.tolist() + out.proper_feedforward_position_m.tolist(),
-            out.feedforward_velocity_m_s.tolist() + out.proper_feedforward_velocity_m_s.tolist(),
+            t_ns, floats(out.feedforward_position_m) + floats(out.proper_feedforward_position_m),
+            floats(out.feedforward_velocity_m_s) + floats(out.proper_feedforward_velocity_m_s),
             f_v + f_v),
         layouts.tissue.encode(t_ns,
                               (out.supported_position_m, float(out.contact), float(out.split)),

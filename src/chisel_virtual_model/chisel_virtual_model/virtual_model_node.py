@@ -41,6 +41,7 @@ from chisel_common.sync import HaltWatch, StampJoin
 from chisel_common.wire import CdrError, WrenchLayout, graph_layouts
 
 from .messages import output_bytes
+from .model_kernel import model_core
 from .parameters import VIRTUAL_MODEL_PARAMETERS, make_chiseling_model
 
 __all__ = ['VirtualModelNode', 'RealtimeCycle', 'LockstepCycle', 'DRIVERS', 'main']
@@ -67,6 +68,9 @@ class VirtualModelNode(GraphNode):
         super().__init__('virtual_model', process_context, **kwargs)
         context = self.process_context
         self.model = None
+        #: What runs :attr:`model`'s cycle: its compiled kernel, or the model
+        #: itself (:func:`~chisel_virtual_model.model_kernel.model_core`).
+        self.core = None
         self.params = ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
         self._wire = graph_layouts(self.params.values['axes'])
@@ -98,10 +102,14 @@ class VirtualModelNode(GraphNode):
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
         model = make_chiseling_model(values)
-        old = self.model
-        if old is not None:
-            model.copy_state_from(old)
+        if self.core is not None:
+            with self.core.python() as old:  # the running state, in the old model
+                model.copy_state_from(old)
         self.model = model
+        core = model_core(model)
+        if core.kind == 'python' and (self.core is None or self.core.kind != 'python'):
+            self.log.warning(f'compiled model unavailable ({core.reason}): the Python model runs')
+        self.core = core
 
     # ---------------------------------------------------------------- inputs
     def _on_wrench(self, data):
@@ -125,13 +133,13 @@ class VirtualModelNode(GraphNode):
 
     def compute(self, t_ns, force, x_d):
         """Run cycle ``t_ns`` on ``force`` and drive position ``x_d``; publish: the one step."""
-        model = self.model
         if not self.started:
-            model.reset(x_d)
+            with self.core.python() as model:
+                model.reset(x_d)
             self.started = True
-        # ChiselingModel.step calls accept(): non-finite or out-of-range samples
-        # are replaced by the last good one and counted (docs/design.md, Safety).
-        out = model.step(force, x_d)
+        # The step accepts the sample: non-finite or out-of-range samples are
+        # replaced by the last good one and counted (docs/design.md, Safety).
+        out = self.core.step(force, x_d)
         reference, feedforward, tissue = output_bytes(t_ns, out, self._wire, self.resyncs)
         self.pub_reference.publish(reference)
         self.pub_feedforward.publish(feedforward)
@@ -142,14 +150,15 @@ class VirtualModelNode(GraphNode):
 
     # ---------------------------------------------------------------- health
     def _health(self):
-        m = self.model
-        values = {'mode': self.mode, 'cycles': self.cycles,
-                  'rejected_samples': m.rejected_samples, 'stale_cycles': self.stale_cycles,
-                  'bad_messages': self.bad_messages,
-                  'supported_position_m': m.supported_object.position_m,
-                  'split': m.supported_object.split}
+        with self.core.python() as m:
+            rejected = m.rejected_samples
+            values = {'mode': self.mode, 'core': self.core.kind, 'cycles': self.cycles,
+                      'rejected_samples': rejected, 'stale_cycles': self.stale_cycles,
+                      'bad_messages': self.bad_messages,
+                      'supported_position_m': m.supported_object.position_m,
+                      'split': m.supported_object.split}
         problems = self.driver.health(values)
-        if m.rejected_samples or self.stale_cycles:
+        if rejected or self.stale_cycles:
             problems.append('rejected or stale samples')
         if problems:
             return DiagnosticStatus.WARN, '; '.join(problems), values
@@ -224,7 +233,8 @@ class RealtimeCycle:
             v_d = [0.0] * len(node._wire.names)  # the drive is gone: its velocity is void
         else:
             _, v_d = node._wire.joint_states.decode(self._latest_state_data, 'velocity')
-        node.model.resync(self._latest_state, v_d)
+        with node.core.python() as model:
+            model.resync(self._latest_state, v_d)
         node.log.info('the loop was broken: models held on the drive', throttle_s=1.0)
         self._resync = False
         node.resyncs += 1
