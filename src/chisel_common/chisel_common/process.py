@@ -117,14 +117,11 @@ def realtime_scheduling(priority=None, below=0):
     if priority <= 0:
         return 'realtime scheduling off (priority 0 or below): normal scheduling'
     parts = []
-    try:
-        # pid 0 is the calling thread: the executor's. Threads started later
-        # (a recorder's writer) inherit it unless they lower themselves.
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
-        parts.append(f'SCHED_FIFO {min(priority, 99)}')
-        parts.append(middleware_threads_realtime(min(priority, 99) - 1))
-    except (PermissionError, OSError, AttributeError) as exc:
-        parts.append(f'SCHED_FIFO not permitted ({exc.__class__.__name__}): normal scheduling')
+    # Memory first, at the priority the process started with: faulting in and
+    # locking every mapping takes a while (about 0.25 s for a process with
+    # numba's LLVM loaded, docs/results.md, "Compiled cores in the nodes"),
+    # and under SCHED_FIFO that time is taken from the running processes'
+    # control loops of the same priority.
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         # Everything mapped now is faulted in and locked (code, heap); later
@@ -135,10 +132,18 @@ def realtime_scheduling(priority=None, below=0):
         for flags in (_MCL_CURRENT, _MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT):
             if libc.mlockall(flags) != 0:
                 raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
-        parts.append('memory locked')
+        locked = 'memory locked'
     except (OSError, AttributeError) as exc:
-        parts.append(f'memory not locked ({exc})')
-    parts.append(_hold_cpu_wakeup_latency())
+        locked = f'memory not locked ({exc})'
+    try:
+        # pid 0 is the calling thread: the executor's. Threads started later
+        # (a recorder's writer) inherit it unless they lower themselves.
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
+        parts.append(f'SCHED_FIFO {min(priority, 99)}')
+        parts.append(middleware_threads_realtime(min(priority, 99) - 1))
+    except (PermissionError, OSError, AttributeError) as exc:
+        parts.append(f'SCHED_FIFO not permitted ({exc.__class__.__name__}): normal scheduling')
+    parts += [locked, _hold_cpu_wakeup_latency()]
     return ', '.join(parts)
 
 
@@ -298,11 +303,6 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         for node in nodes:
             if isinstance(node, ManagedGraphNode) and node.autostart:
                 node.start_managed()
-        if realtime and any(getattr(n, 'mode', None) == 'realtime' for n in nodes):
-            nodes[0].get_logger().info(realtime_scheduling(below=priority_below))
-            # Another Python thread (the recorder's sync thread) holding the
-            # GIL hands it over within this interval (CPython's default: 5 ms).
-            sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
         if before_spin is not None:
             before_spin(nodes)
         executor = make_executor()
@@ -315,6 +315,14 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         gc.collect()
         gc.freeze()
         gc.set_threshold(50_000, 50, 100)
+        # The realtime priority last: the start-up work above (and the memory
+        # locking) runs at normal priority, so a process starting beside a
+        # running graph (a restarted node) takes no time from its control loops.
+        if realtime and any(getattr(n, 'mode', None) == 'realtime' for n in nodes):
+            nodes[0].get_logger().info(realtime_scheduling(below=priority_below))
+            # Another Python thread (the recorder's sync thread) holding the
+            # GIL hands it over within this interval (CPython's default: 5 ms).
+            sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
         # spin_once returns to Python at least every 0.1 s, where the signal
         # handlers run.
         loop.spin(executor, lambda: not stop and rclpy.ok()
