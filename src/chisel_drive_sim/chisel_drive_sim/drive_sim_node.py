@@ -122,13 +122,17 @@ class DriveSimNode(ManagedGraphNode):
         #: Realtime: sensor sample -> command arrival, every command of the
         #: source (the refused ones too).
         self.command_age = LatencyStats()
+        # Late ticks of the drivers released so far (a lifecycle cleanup drops
+        # the driver before the process logs the run's figures).
+        self._released_missed_ticks = 0
         self._zero = [0.0] * self.drive.num_axes
         Diagnostics(self, self._health, context=self.process_context)
 
     @property
     def missed_ticks(self):
-        """Realtime: ticks the timer woke a period or more too late for (caught up)."""
-        return self.driver.missed_ticks if self.driver is not None else 0
+        """Realtime: ticks the timer woke a period or more too late for (caught up), all runs."""
+        current = self.driver.missed_ticks if self.driver is not None else 0
+        return self._released_missed_ticks + current
 
     # ---------------------------------------------------------------- lifecycle
     def configure_graph(self):
@@ -157,6 +161,8 @@ class DriveSimNode(ManagedGraphNode):
 
     def release_graph(self):
         """Drop the driver and the publisher (destroyed); the carriage stays where it is."""
+        if self.driver is not None:
+            self._released_missed_ticks += self.driver.missed_ticks
         self.driver = None
         self.pub_state = self.sub_cmd = None
 
