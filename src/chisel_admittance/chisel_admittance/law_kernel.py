@@ -21,7 +21,7 @@ alone would have. Equal to the Python law to 1e-12
 
 import numpy as np
 
-from chisel_common.jit import available, njit, unavailable_reason
+from chisel_common.jit import njit, unavailable_reason, Warmup
 
 __all__ = ['LAW_ROWS', 'law_parameters', 'law_cycle', 'CompiledLaw', 'PythonLaw', 'law_core',
            'ensure_compiled']
@@ -122,28 +122,22 @@ if njit is not None:
     law_cycle = njit(cache=True)(law_cycle)
     _law_step = njit(cache=True)(_law_step)
 
-_WARM, _FAILED = [], []
+
+def _warm_up():
+    z = np.zeros((len(LAW_ROWS), 3))
+    _law_step(np.zeros((6, 3)), np.zeros((3, 3)), z, np.zeros(3), True, np.zeros(3))
+
+
+_WARMUP = Warmup(_warm_up)
 
 
 def ensure_compiled():
     """Compile (or load from numba's cache) the law's kernel now; return it.
 
     Called when a :class:`CompiledLaw` is built, so no compilation happens
-    on the 1 kHz path; raises ImportError without numba, and again the
-    exception of a kernel that failed to compile.
+    on the 1 kHz path; raises as :class:`chisel_common.jit.Warmup` does.
     """
-    if not available():
-        raise ImportError(unavailable_reason())
-    if _FAILED:
-        raise _FAILED[0]
-    if not _WARM:
-        try:
-            z = np.zeros((len(LAW_ROWS), 3))
-            _law_step(np.zeros((6, 3)), np.zeros((3, 3)), z, np.zeros(3), True, np.zeros(3))
-        except Exception as exc:
-            _FAILED.append(exc)
-            raise
-        _WARM.append(True)
+    _WARMUP()
     return _law_step
 
 

@@ -17,7 +17,7 @@ runs the Python cores.
 import numpy as np
 
 from chisel_admittance.law_kernel import LAW_ROWS, law_cycle, law_parameters
-from chisel_common.jit import available, njit, unavailable_reason
+from chisel_common.jit import available, njit, unavailable_reason, Warmup
 from chisel_virtual_model.model_kernel import MODEL_PAX, MODEL_PSC, model_cycle, pack_model
 
 __all__ = ['available', 'unavailable_reason', 'Packed', 'pack', 'supports', 'ensure_compiled',
@@ -201,26 +201,15 @@ if njit is not None:
     _cycle = njit(cache=True)(_cycle)
     _loop = njit(cache=True)(_loop)
 
-_WARM, _FAILED = [], []
-
 
 def ensure_compiled():
     """Compile (or load from numba's cache) the kernels now; return ``(cycle, loop)``.
 
     Called at construction, so no compilation happens on the 1 kHz path;
-    raises ImportError without numba.
+    raises ImportError without numba, and a kernel that failed to compile
+    fails again, not retried per run (:class:`chisel_common.jit.Warmup`).
     """
-    if not available():
-        raise ImportError(unavailable_reason())
-    if _FAILED:  # a kernel that failed to compile fails again: not retried per run
-        raise _FAILED[0]
-    if not _WARM:
-        try:
-            _warm_up()
-        except Exception as exc:
-            _FAILED.append(exc)
-            raise
-        _WARM.append(True)
+    _WARMUP()
     return _cycle, _loop
 
 
@@ -236,3 +225,6 @@ def _warm_up():
               p.psc, p.columns, out)
         _cycle(np.zeros(6), np.zeros(a), p.ms, p.vec, p.sc, p.coef, p.pax, p.psc,
                p.columns, out[0])
+
+
+_WARMUP = Warmup(_warm_up)

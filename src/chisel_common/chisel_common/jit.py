@@ -9,7 +9,7 @@ or ``CHISEL_NUMBA=0`` is set in the environment.
 
 import os
 
-__all__ = ['available', 'unavailable_reason', 'njit']
+__all__ = ['available', 'unavailable_reason', 'njit', 'Warmup']
 
 try:  # numba: heavy and optional (a plain install runs without it)
     if os.environ.get('CHISEL_NUMBA', '1') == '0':
@@ -28,3 +28,33 @@ def available():
 def unavailable_reason():
     """Return why numba cannot be used (a one-line string), or '' when it can."""
     return '' if _IMPORT_ERROR is None else f'{type(_IMPORT_ERROR).__name__}: {_IMPORT_ERROR}'
+
+
+class Warmup:
+    """Compile (or load from numba's cache) a module's kernels once per process.
+
+    Calling it runs ``warm_up()`` (which calls each kernel with the types of
+    every real call) the first time, so no compilation happens on a 1 kHz path
+    later. It raises ImportError without numba, and a kernel that failed to
+    compile raises the same exception again on every later call instead of
+    compiling again.
+    """
+
+    def __init__(self, warm_up):
+        self._warm_up = warm_up
+        self._done = False
+        self._failed = None
+
+    def __call__(self):
+        """Warm the kernels up unless done; raise as the class says."""
+        if not available():
+            raise ImportError(unavailable_reason())
+        if self._failed is not None:
+            raise self._failed
+        if not self._done:
+            try:
+                self._warm_up()
+            except Exception as exc:
+                self._failed = exc
+                raise
+            self._done = True

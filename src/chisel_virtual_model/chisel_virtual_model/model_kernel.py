@@ -23,7 +23,7 @@ import contextlib
 
 import numpy as np
 
-from chisel_common.jit import available, njit, unavailable_reason
+from chisel_common.jit import njit, unavailable_reason, Warmup
 
 __all__ = ['MODEL_PAX', 'MODEL_PSC', 'MODEL_SC', 'PackedModel', 'pack_model', 'load_state',
            'store_state', 'model_cycle', 'output_width', 'CompiledModel', 'PythonModel',
@@ -289,31 +289,24 @@ if njit is not None:
     model_cycle = njit(cache=True)(model_cycle)
     _model_step = njit(cache=True)(_model_step)
 
-_WARM, _FAILED = [], []
+
+def _warm_up():
+    p = PackedModel(3)
+    p.pax[2], p.psc[1], p.psc[10] = 1.0, 1.0, 3
+    _model_step(np.zeros(3), np.zeros(3), p.ms, p.low_pass, p.last_force, p.rest_angle, p.sc,
+                p.coef, p.pax, p.psc, np.zeros(output_width(3)), np.zeros(3))
+
+
+_WARMUP = Warmup(_warm_up)
 
 
 def ensure_compiled():
     """Compile (or load from numba's cache) the model's kernel now; return it.
 
     Called when a :class:`CompiledModel` is built, so no compilation happens
-    on the 1 kHz path; raises ImportError without numba, and again the
-    exception of a kernel that failed to compile.
+    on the 1 kHz path; raises as :class:`chisel_common.jit.Warmup` does.
     """
-    if not available():
-        raise ImportError(unavailable_reason())
-    if _FAILED:
-        raise _FAILED[0]
-    if not _WARM:
-        try:
-            p = PackedModel(3)
-            p.pax[2], p.psc[1], p.psc[10] = 1.0, 1.0, 3
-            _model_step(np.zeros(3), np.zeros(3), p.ms, p.low_pass, p.last_force,
-                        p.rest_angle, p.sc, p.coef, p.pax, p.psc, np.zeros(output_width(3)),
-                        np.zeros(3))
-        except Exception as exc:
-            _FAILED.append(exc)
-            raise
-        _WARM.append(True)
+    _WARMUP()
     return _model_step
 
 
