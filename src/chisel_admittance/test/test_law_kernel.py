@@ -1,9 +1,5 @@
 """The compiled law equals the Python law (docs/design.md, *Compiled cores*, "In the nodes")."""
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -11,7 +7,7 @@ from chisel_admittance.admittance_law import AdmittanceLaw
 from chisel_admittance.law_kernel import CompiledLaw, PythonLaw, law_core
 from chisel_admittance.parameters import ADMITTANCE_PARAMETERS, make_admittance_law
 from chisel_admittance.phase_lead import PhaseLead
-from chisel_common import jit
+from chisel_common import jit, testing
 
 needs_numba = pytest.mark.skipif(not jit.available(),
                                  reason=f'numba unavailable: {jit.unavailable_reason()}')
@@ -91,29 +87,9 @@ def test_a_law_without_model_following_runs_python_and_says_why():
     assert core.reason == (reason if jit.available() else jit.unavailable_reason())
 
 
-# A node of this process without numba: the one warning line and the Python law.
-NODE_SHIM = """
-import sys
-{disable}
-import rclpy
-rclpy.init(args=['--ros-args', '-p', 'timing_mode:=realtime'])
-from chisel_admittance.admittance_node import AdmittanceNode
-node = AdmittanceNode()
-print('core', node.core.kind, flush=True)
-node.destroy_node()
-rclpy.try_shutdown()
-"""
-
-
 @pytest.mark.parametrize('how', ['import_fails', 'env_disables'])
 def test_a_node_without_numba_says_so_once_and_runs_the_python_law(how):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    disable = "sys.modules['numba'] = None"
-    if how == 'env_disables':
-        env['CHISEL_NUMBA'] = '0'
-        disable = 'pass'
-    proc = subprocess.run([sys.executable, '-c', NODE_SHIM.format(disable=disable)],
-                          capture_output=True, text=True, env=env, timeout=120)
+    proc = testing.node_without_numba('chisel_admittance.admittance_node', 'AdmittanceNode', how)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == 'core python'
     lines = [line for line in proc.stderr.splitlines() if 'compiled law unavailable' in line]

@@ -19,7 +19,8 @@ test &`` in a script) inherits SIGINT ignored, and so would every process it
 starts: :func:`sigint_interrupts` (a session's) and :func:`default_sigint` (a
 child's ``preexec_fn``) put SIGINT back to its default for tests of what a
 SIGINT does. :func:`free_udp_port` gives a loopback UDP port for a test's
-sockets.
+sockets. :func:`node_without_numba` builds a node in a fresh interpreter with
+numba unavailable, for the compiled cores' fallback.
 """
 
 import contextlib
@@ -29,12 +30,14 @@ from pathlib import Path
 import random
 import signal
 import socket
+import subprocess
+import sys
 import tempfile
 
 import numpy as np
 
 __all__ = ['RawListener', 'claim_dds_domain', 'default_sigint', 'free_udp_port',
-           'held_input_response', 'sigint_interrupts']
+           'held_input_response', 'node_without_numba', 'sigint_interrupts']
 
 # (domain, open lock file descriptor) of this process, once claimed.
 _CLAIMED = []
@@ -162,3 +165,37 @@ def free_udp_port():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(('127.0.0.1', 0))
         return sock.getsockname()[1]
+
+
+# Builds one node in a fresh interpreter and prints what runs its cycle.
+_NODE_SHIM = """
+import sys
+{disable}
+import rclpy
+rclpy.init(args=['--ros-args', '-p', 'timing_mode:=realtime'])
+from {module} import {node_class}
+node = {node_class}()
+print('core', node.core.kind, flush=True)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def node_without_numba(module, node_class, how):
+    """Build ``module.node_class`` in a new Python process without numba; return the run.
+
+    ``how``: ``'import_fails'`` (numba made unimportable) or ``'env_disables'``
+    (``CHISEL_NUMBA=0``). The node's process prints ``core <kind>`` on its
+    stdout; the :class:`subprocess.CompletedProcess` has stdout and stderr as text.
+    """
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    if how == 'env_disables':
+        env['CHISEL_NUMBA'] = '0'
+        disable = 'pass'
+    elif how == 'import_fails':
+        disable = "sys.modules['numba'] = None"
+    else:
+        raise ValueError(f"how must be 'import_fails' or 'env_disables', got {how!r}")
+    code = _NODE_SHIM.format(disable=disable, module=module, node_class=node_class)
+    return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          env=env, timeout=120)

@@ -7,14 +7,11 @@ taken again around what the node does with the Python model itself.
 """
 
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from chisel_common import jit
+from chisel_common import jit, testing
 from chisel_common.wire import graph_layouts
 from chisel_virtual_model.messages import output_bytes
 from chisel_virtual_model.model_kernel import CompiledModel, PythonModel, model_core
@@ -126,29 +123,10 @@ def test_a_rebuilt_model_continues_from_the_compiled_state():
     np.testing.assert_allclose(out.filtered_force_n, want.filtered_force_n, rtol=0.0, atol=1e-12)
 
 
-# A node of this process without numba: the one warning line and the Python model.
-NODE_SHIM = """
-import sys
-{disable}
-import rclpy
-rclpy.init(args=['--ros-args', '-p', 'timing_mode:=realtime'])
-from chisel_virtual_model.virtual_model_node import VirtualModelNode
-node = VirtualModelNode()
-print('core', node.core.kind, flush=True)
-node.destroy_node()
-rclpy.try_shutdown()
-"""
-
-
 @pytest.mark.parametrize('how', ['import_fails', 'env_disables'])
 def test_a_node_without_numba_says_so_once_and_runs_the_python_model(how):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    disable = "sys.modules['numba'] = None"
-    if how == 'env_disables':
-        env['CHISEL_NUMBA'] = '0'
-        disable = 'pass'
-    proc = subprocess.run([sys.executable, '-c', NODE_SHIM.format(disable=disable)],
-                          capture_output=True, text=True, env=env, timeout=120)
+    proc = testing.node_without_numba('chisel_virtual_model.virtual_model_node',
+                                      'VirtualModelNode', how)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == 'core python'
     lines = [line for line in proc.stderr.splitlines() if 'compiled model unavailable' in line]
