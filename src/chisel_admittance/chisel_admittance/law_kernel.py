@@ -238,10 +238,18 @@ class CompiledLaw:
 
 
 def law_core(law):
-    """Return the compiled law for ``law``, or its :class:`PythonLaw` with the reason."""
+    """Return the compiled law for ``law``, or its :class:`PythonLaw` with the reason.
+
+    The Python law runs without numba, for a law without its model-following
+    parts, and when the kernel fails to compile (as the simulator falls back).
+    """
+    try:
+        ensure_compiled()
+    except ImportError:
+        return PythonLaw(law, unavailable_reason())
+    except Exception as exc:  # the kernel failed to compile
+        return PythonLaw(law, f'{type(exc).__name__}: {exc}')
     try:
         return CompiledLaw(law)
-    except (ImportError, ValueError) as exc:
-        reason = str(exc) if isinstance(exc, ValueError) else unavailable_reason() or \
-            f'{type(exc).__name__}: {exc}'
-        return PythonLaw(law, reason)
+    except ValueError as exc:
+        return PythonLaw(law, str(exc))

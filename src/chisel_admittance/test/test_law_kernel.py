@@ -109,3 +109,14 @@ def test_a_node_runs_the_compiled_law():
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+@needs_numba
+def test_a_kernel_that_fails_to_compile_runs_the_python_law_and_says_why(monkeypatch):
+    from chisel_admittance import law_kernel
+
+    def fails():
+        raise RuntimeError('no code generated')
+    monkeypatch.setattr(law_kernel, '_WARMUP', jit.Warmup(fails))
+    core = law_core(make_admittance_law(DEFAULTS))
+    assert isinstance(core, PythonLaw) and core.reason == 'RuntimeError: no code generated'

@@ -404,8 +404,15 @@ class CompiledModel:
 
 
 def model_core(model):
-    """Return the compiled model for ``model``, or its :class:`PythonModel` with the reason."""
+    """Return the compiled model for ``model``, or its :class:`PythonModel` with the reason.
+
+    The Python model runs without numba and when the kernel fails to compile
+    (as the simulator falls back).
+    """
     try:
-        return CompiledModel(model)
-    except ImportError as exc:
-        return PythonModel(model, unavailable_reason() or f'{type(exc).__name__}: {exc}')
+        ensure_compiled()
+    except ImportError:
+        return PythonModel(model, unavailable_reason())
+    except Exception as exc:  # the kernel failed to compile
+        return PythonModel(model, f'{type(exc).__name__}: {exc}')
+    return CompiledModel(model)

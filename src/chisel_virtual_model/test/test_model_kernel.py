@@ -142,3 +142,14 @@ def test_without_numba_the_core_is_the_model_itself():
         assert isinstance(core, CompiledModel) and core.model is model
     else:
         assert isinstance(core, PythonModel) and core.reason == jit.unavailable_reason()
+
+
+@needs_numba
+def test_a_kernel_that_fails_to_compile_runs_the_python_model_and_says_why(monkeypatch):
+    from chisel_virtual_model import model_kernel
+
+    def fails():
+        raise RuntimeError('no code generated')
+    monkeypatch.setattr(model_kernel, '_WARMUP', jit.Warmup(fails))
+    core = model_core(make_chiseling_model(_params(3)))
+    assert isinstance(core, PythonModel) and core.reason == 'RuntimeError: no code generated'
