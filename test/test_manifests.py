@@ -1,7 +1,9 @@
 """Every package.xml declares what its package imports, and still parses as format 3.
 
-Imports are read with ``ast`` from each package's modules (exec_depend) and from
-its tests (exec_depend or test_depend); each third-party or ROS import must map,
+Imports are read with ``ast`` from each package's modules (exec_depend), from
+its tests (exec_depend or test_depend) and from its setup.py (build_depend:
+a package that builds a kernel ahead of time imports chisel_common there; setuptools
+itself comes with ament_python); each third-party or ROS import must map,
 through the explicit table below, to a rosdep key the manifest declares. The
 keys of mcap, python-control, rosbags and foxglove-sdk are pip keys (``python3-<name>-pip``),
 see docs/design.md, "Package manifests".
@@ -22,6 +24,7 @@ PACKAGES = sorted(p.parent for p in (WORKSPACE / 'src').glob('*/package.xml'))
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy',
     'numba': 'python3-numba',
+    'setuptools': 'python3-setuptools',
     'yaml': 'python3-yaml',
     'scipy': 'python3-scipy',
     'matplotlib': 'python3-matplotlib',
@@ -92,8 +95,12 @@ def test_manifest_declares_every_import(package_dir):
     tests_dir = package_dir / 'test'
     local = {p.stem for p in tests_dir.glob('*.py')}
     tests = _required(_imports(tests_dir.glob('*.py')), package_dir.name, local, names)
+    setup = _required({n: w for n, w in _imports([package_dir / 'setup.py']).items()
+                       if n != 'setuptools'}, package_dir.name, set(), names)
+    build_deps = {d.name for d in manifest.build_depends}
     missing = {k: str(w) for k, w in code.items() if k not in exec_deps}
     missing.update({k: str(w) for k, w in tests.items() if k not in exec_deps | test_deps})
+    missing.update({k: str(w) for k, w in setup.items() if k not in build_deps})
     assert not missing, f'{package_dir.name}/package.xml lacks {missing}'
     unused = exec_deps - set(code)
     assert not unused, f'{package_dir.name}/package.xml declares unused {sorted(unused)}'

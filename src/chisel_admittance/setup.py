@@ -1,5 +1,11 @@
 from setuptools import find_packages, setup
 
+try:  # a build dependency: builds the node's law kernel ahead of time (docs/design.md)
+    from chisel_common.aot import build_py
+    cmdclass = {'build_py': build_py('chisel_admittance.law_kernel')}
+except ImportError:  # chisel_common not built yet (colcon list): nothing to build here
+    cmdclass = {}
+
 package_name = 'chisel_admittance'
 
 setup(
@@ -11,7 +17,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools'],
-    zip_safe=True,
+    zip_safe=False,
+    cmdclass=cmdclass,
     maintainer='Chisel force display maintainers',
     maintainer_email='maintainers@chisel-force-display.org',
     description=(

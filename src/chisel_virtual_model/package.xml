@@ -7,7 +7,9 @@
   <maintainer email="maintainers@chisel-force-display.org">Chisel force display maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>chisel_common</exec_depend>
+  <!-- build: setup.py builds the node's kernel ahead of time (chisel_common.aot) -->
+  <depend>chisel_common</depend>
+  <build_depend>python3-numba</build_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -253,7 +253,7 @@ class AdmittanceNode(ManagedGraphNode):
 
     # ---------------------------------------------------------------- health
     def _health(self):
-        values = {'mode': self.mode, 'controller': self.law.controller, 'core': self.core.kind,
+        values = {'mode': self.mode, 'controller': self.law.controller, 'core': self.core.engine,
                   'blend': self.law.blend, 'cycles': self.cycles,
                   'weights': ' '.join(f'{w:.3f}' for w in self.law.weights),
                   'rejected_inputs': self.rejected_inputs,

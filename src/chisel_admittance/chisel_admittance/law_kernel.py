@@ -13,18 +13,20 @@ live parameter change or a reader of ``lag_state`` sees what the Python law
 alone would have. Equal to the Python law to 1e-12
 (src/chisel_admittance/test/test_law_kernel.py).
 
-:func:`law_core` chooses: the compiled law when numba is available
-(:mod:`chisel_common.jit`) and the law has its model-following parts (what
-:func:`~chisel_admittance.parameters.make_admittance_law` builds), else
-:class:`PythonLaw`, which calls the law itself, with the reason.
+:func:`law_core` chooses: the compiled law when the law has its
+model-following parts (what
+:func:`~chisel_admittance.parameters.make_admittance_law` builds) and a
+compiled kernel runs (:func:`kernels`: the package's ahead-of-time module
+``_law_aot``, else numba's JIT), else :class:`PythonLaw`, which calls the law
+itself, with the reason.
 """
 
 import numpy as np
 
-from chisel_common.jit import njit, unavailable_reason, Warmup
+from chisel_common import jit
 
 __all__ = ['LAW_ROWS', 'law_parameters', 'law_cycle', 'CompiledLaw', 'PythonLaw', 'law_core',
-           'ensure_compiled']
+           'kernels', 'jit_kernels', 'KERNELS', 'AOT']
 
 #: Rows of the per-axis parameter matrix of :func:`law_cycle`.
 LAW_ROWS = ('limit', 'lead_direct', 'lead_lag', 'lead_a', 'lead_b', 'mf_direct', 'mf_lag',
@@ -117,35 +119,43 @@ def _law_step(inp, state, par, w, has_mf, cmd):
                      state[2], par, w[0], w[1], w[2], has_mf, cmd)
 
 
-if njit is not None:
-    # Decorating compiles nothing: ensure_compiled() does, before any cycle.
-    law_cycle = njit(cache=True)(law_cycle)
-    _law_step = njit(cache=True)(_law_step)
+#: The kernels, each after those it calls (:func:`chisel_common.jit.jitted`).
+KERNELS = ('law_cycle', '_law_step')
+#: The package's ahead-of-time module (setup.py, :mod:`chisel_common.aot`): its
+#: name, and the numba signature of each kernel it exports (the node's one call).
+AOT = ('_law_aot', {'_law_step': 'b1(f8[:, :], f8[:, :], f8[:, :], f8[:], b1, f8[:])'})
 
 
-def _warm_up():
+def _warm_up(k):
     z = np.zeros((len(LAW_ROWS), 3))
-    _law_step(np.zeros((6, 3)), np.zeros((3, 3)), z, np.zeros(3), True, np.zeros(3))
+    k._law_step(np.zeros((6, 3)), np.zeros((3, 3)), z, np.zeros(3), True, np.zeros(3))
 
 
-_WARMUP = Warmup(_warm_up)
+_JIT = jit.Kernels(globals(), KERNELS, _warm_up)
 
 
-def ensure_compiled():
-    """Compile (or load from numba's cache) the law's kernel now; return it.
+def jit_kernels():
+    """Return the kernels compiled by numba's JIT (the simulator's cycle calls ``law_cycle``).
+
+    Raises as :class:`chisel_common.jit.Kernels` does.
+    """
+    return _JIT()
+
+
+def kernels():
+    """Return ``(kernels, engine)`` for a node: ``'aot'`` (the package's module) or ``'jit'``.
 
     Called when a :class:`CompiledLaw` is built, so no compilation happens
-    on the 1 kHz path; raises as :class:`chisel_common.jit.Warmup` does.
+    on the 1 kHz path; raises as :func:`chisel_common.jit.node_kernels` does.
     """
-    _WARMUP()
-    return _law_step
+    return jit.node_kernels(__package__, AOT, _JIT, _warm_up)
 
 
 class PythonLaw:
     """The law's own cycle (:meth:`AdmittanceLaw.step`): the fallback of :class:`CompiledLaw`."""
 
     #: What runs the cycle.
-    kind = 'python'
+    kind = engine = 'python'
 
     def __init__(self, law, reason=''):
         self.law = law
@@ -166,10 +176,12 @@ class CompiledLaw:
     leaves the new states in them; the weights are read each cycle and ramped
     by the law's own ``_ramp_weights``.
 
+    ``compiled``: ``(kernels, engine)`` to run (default :func:`kernels`).
+
     Raises
     ------
     ImportError
-        Without numba (:func:`ensure_compiled`).
+        Without a compiled kernel (:func:`kernels`).
     ValueError
         If a group of ``law`` has no model-following parts.
     """
@@ -177,8 +189,9 @@ class CompiledLaw:
     kind = 'compiled'
     reason = ''
 
-    def __init__(self, law):
-        self._kernel = ensure_compiled()
+    def __init__(self, law, compiled=None):
+        k, self.engine = kernels() if compiled is None else compiled
+        self._kernel = k._law_step
         self.law = law
         self._groups = _groups(law)
         self._par, has_mf = law_parameters(law)
@@ -240,16 +253,16 @@ class CompiledLaw:
 def law_core(law):
     """Return the compiled law for ``law``, or its :class:`PythonLaw` with the reason.
 
-    The Python law runs without numba, for a law without its model-following
-    parts, and when the kernel fails to compile (as the simulator falls back).
+    The Python law runs without a compiled kernel (no ahead-of-time module
+    and no numba, or ``CHISEL_NUMBA=0``), for a law without its
+    model-following parts, and when the kernel fails to compile or to run
+    (as the simulator falls back).
     """
     try:
-        ensure_compiled()
-    except ImportError:
-        return PythonLaw(law, unavailable_reason())
-    except Exception as exc:  # the kernel failed to compile
+        compiled = kernels()
+    except Exception as exc:  # ImportError: none; else it failed to compile or to run
         return PythonLaw(law, f'{type(exc).__name__}: {exc}')
     try:
-        return CompiledLaw(law)
+        return CompiledLaw(law, compiled)
     except ValueError as exc:
         return PythonLaw(law, str(exc))

@@ -1,8 +1,16 @@
-"""The compiled law equals the Python law (docs/design.md, *Compiled cores*, "In the nodes")."""
+"""The compiled law equals the Python law (docs/design.md, *Compiled cores*, "In the nodes").
+
+Both ways of compiling the kernel are checked: numba's JIT, and the
+ahead-of-time module the package builds (compiled here into a temporary
+directory by the same :func:`chisel_common.aot.compile_module` as setup.py).
+"""
+
+import importlib.util
 
 import numpy as np
 import pytest
 
+from chisel_admittance import law_kernel
 from chisel_admittance.admittance_law import AdmittanceLaw
 from chisel_admittance.law_kernel import CompiledLaw, PythonLaw, law_core
 from chisel_admittance.parameters import ADMITTANCE_PARAMETERS, make_admittance_law
@@ -11,6 +19,21 @@ from chisel_common import jit, testing
 
 needs_numba = pytest.mark.skipif(not jit.available(),
                                  reason=f'numba unavailable: {jit.unavailable_reason()}')
+
+
+@pytest.fixture(scope='module')
+def aot_module(tmp_path_factory):
+    """The law's ahead-of-time module, built as setup.py builds it, loaded from its file."""
+    return testing.build_aot(law_kernel, tmp_path_factory.mktemp('aot'))
+
+
+@pytest.fixture(params=['jit', 'aot'])
+def compiled(request):
+    """``(kernels, engine)`` of either way of compiling the law's kernel."""
+    if request.param == 'jit':
+        return law_kernel.jit_kernels(), 'jit'
+    return request.getfixturevalue('aot_module'), 'aot'
+
 
 DEFAULTS = {p.name: p.default for p in ADMITTANCE_PARAMETERS}
 
@@ -34,10 +57,11 @@ def _inputs(rng, axes, k):
 @needs_numba
 @pytest.mark.parametrize('axes', [3, 5])
 @pytest.mark.parametrize('controller', ['two_dof', 'conventional', 'model_following'])
-def test_compiled_law_equals_the_python_law(axes, controller):
+def test_compiled_law_equals_the_python_law(axes, controller, compiled):
     values = dict(DEFAULTS, axes=axes, controller=controller)
     compiled_law, python_law = make_admittance_law(values), make_admittance_law(values)
-    compiled, reference = CompiledLaw(compiled_law), PythonLaw(python_law)
+    reference = PythonLaw(python_law)
+    compiled = CompiledLaw(compiled_law, compiled)
     other = 'two_dof' if controller == 'model_following' else 'model_following'
     rng = np.random.default_rng(7)
     rejected = 0
@@ -67,9 +91,9 @@ def test_compiled_law_equals_the_python_law(axes, controller):
 
 
 @needs_numba
-def test_a_state_set_on_the_python_side_is_taken_at_the_next_cycle():
+def test_a_state_set_on_the_python_side_is_taken_at_the_next_cycle(compiled):
     law = make_admittance_law(dict(DEFAULTS, axes=5))
-    compiled = CompiledLaw(law)
+    compiled = CompiledLaw(law, compiled)
     inputs = [[0.001] * 5] * 6
     compiled.command(*inputs)
     law.laws[1].phase_lead.q = [0.5, -0.5]   # as copy_state_from assigns it
@@ -91,7 +115,7 @@ def test_a_law_without_model_following_runs_python_and_says_why():
 def test_a_node_without_numba_says_so_once_and_runs_the_python_law(how):
     proc = testing.node_without_numba('chisel_admittance.admittance_node', 'AdmittanceNode', how)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == 'core python'
+    assert proc.stdout.splitlines()[0] == 'core python python'
     lines = [line for line in proc.stderr.splitlines() if 'compiled law unavailable' in line]
     assert len(lines) == 1, proc.stderr
     assert 'the Python law runs' in lines[0]
@@ -106,6 +130,9 @@ def test_a_node_runs_the_compiled_law():
     try:
         node = AdmittanceNode()
         assert node.core.kind == 'compiled' and node.core.law is node.law
+        # The package's sources (its own tests) have no module built; an install has.
+        built = importlib.util.find_spec(f'chisel_admittance.{law_kernel.AOT[0]}') is not None
+        assert node.core.engine == ('aot' if built else 'jit')
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
@@ -113,10 +140,10 @@ def test_a_node_runs_the_compiled_law():
 
 @needs_numba
 def test_a_kernel_that_fails_to_compile_runs_the_python_law_and_says_why(monkeypatch):
-    from chisel_admittance import law_kernel
-
-    def fails():
+    def fails(kernels):
         raise RuntimeError('no code generated')
-    monkeypatch.setattr(law_kernel, '_WARMUP', jit.Warmup(fails))
+    monkeypatch.setattr(law_kernel, 'AOT', ('_no_such_module_aot', {}))  # so: the JIT
+    failing = jit.Kernels(vars(law_kernel), law_kernel.KERNELS, fails)
+    monkeypatch.setattr(law_kernel, '_JIT', failing)
     core = law_core(make_admittance_law(DEFAULTS))
     assert isinstance(core, PythonLaw) and core.reason == 'RuntimeError: no code generated'

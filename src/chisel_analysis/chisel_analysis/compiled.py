@@ -16,8 +16,11 @@ runs the Python cores.
 
 import numpy as np
 
+from chisel_admittance import law_kernel
 from chisel_admittance.law_kernel import LAW_ROWS, law_cycle, law_parameters
-from chisel_common.jit import available, njit, unavailable_reason, Warmup
+from chisel_common import jit
+from chisel_common.jit import available, unavailable_reason
+from chisel_virtual_model import model_kernel
 from chisel_virtual_model.model_kernel import MODEL_PAX, MODEL_PSC, model_cycle, pack_model
 
 __all__ = ['available', 'unavailable_reason', 'Packed', 'pack', 'supports', 'ensure_compiled',
@@ -196,24 +199,23 @@ def _loop(samples, dist, ms, vec, sc, coef, pax, psc, columns, out):
         _cycle(samples[k], dist[k], ms, vec, sc, coef, pax, psc, columns, out[k])
 
 
-if njit is not None:
-    # Decorating compiles nothing: ensure_compiled() does, before any loop.
-    _cycle = njit(cache=True)(_cycle)
-    _loop = njit(cache=True)(_loop)
-
-
 def ensure_compiled():
     """Compile (or load from numba's cache) the kernels now; return ``(cycle, loop)``.
 
     Called at construction, so no compilation happens on the 1 kHz path;
     raises ImportError without numba, and a kernel that failed to compile
-    fails again, not retried per run (:class:`chisel_common.jit.Warmup`).
+    fails again, not retried per run (:class:`chisel_common.jit.Kernels`).
     """
-    _WARMUP()
-    return _cycle, _loop
+    k = jit_kernels()
+    return k._cycle, k._loop
 
 
-def _warm_up():
+def jit_kernels():
+    """Return the kernels (``_cycle``, ``_loop``) compiled; raise as ``ensure_compiled``."""
+    return _JIT()
+
+
+def _warm_up(k):
     """Call both kernels once on 3 and 5 axes: the types of every real call."""
     for a in (3, 5):
         p = Packed(a)
@@ -221,10 +223,13 @@ def _warm_up():
         p.pax[P['input_limit']] = 1.0
         p.psc[S['dt']], p.psc[S['num_translations']] = 1.0, 3
         out = np.zeros((1, out_columns(a)['drive_velocity_m_s'].stop))
-        _loop(np.zeros((1, 6)), np.zeros((1, a)), p.ms, p.vec, p.sc, p.coef, p.pax,
-              p.psc, p.columns, out)
-        _cycle(np.zeros(6), np.zeros(a), p.ms, p.vec, p.sc, p.coef, p.pax, p.psc,
-               p.columns, out[0])
+        k._loop(np.zeros((1, 6)), np.zeros((1, a)), p.ms, p.vec, p.sc, p.coef, p.pax,
+                p.psc, p.columns, out)
+        k._cycle(np.zeros(6), np.zeros(a), p.ms, p.vec, p.sc, p.coef, p.pax, p.psc,
+                 p.columns, out[0])
 
 
-_WARMUP = Warmup(_warm_up)
+# The model's and the law's kernels are the nodes' own, compiled by the JIT.
+_JIT = jit.Kernels(globals(), ('_cycle', '_loop'), _warm_up,
+                   extra=lambda: {'model_cycle': model_kernel.jit_kernels().model_cycle,
+                                  'law_cycle': law_kernel.jit_kernels().law_cycle})

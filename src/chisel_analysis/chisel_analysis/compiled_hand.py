@@ -13,7 +13,7 @@ and ``hand._contact``. Equal to the Python operator to 1e-12
 (src/chisel_analysis/test/test_compiled.py); the libm of numba's ``hypot``,
 ``atan2``, ``sin`` and ``cos`` may differ from CPython's in the last bit.
 
-numba is imported through :mod:`chisel_analysis.compiled` (optional, heavy);
+numba is imported through :mod:`chisel_common.jit` (optional, heavy);
 :func:`ensure_compiled` compiles this loop (or loads numba's cache) the first
 time a hand operator runs, before its loop starts.
 """
@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from chisel_common import jit
 from chisel_force_sensor.hand import AXES
 from chisel_force_sensor.operator import HandOperator
 
@@ -163,35 +164,33 @@ def _loop_hand(open_, x_int, v_int, hp, mp, blow_t, blow_v, state, dt_s, dist,
         _cycle(sample, dist[k], ms, vec, sc, coef, pax, psc, columns, out[k])
 
 
-# The cycle's kernel (compiled when numba is there): called from the loop below.
+# The cycle's kernel: the plain function here, its dispatcher in the JIT's copies.
 _cycle = compiled._cycle
-if compiled.njit is not None:
-    _contact = compiled.njit(cache=True)(_contact)
-    _mallet_force = compiled.njit(cache=True)(_mallet_force)
-    _hand_sample = compiled.njit(cache=True)(_hand_sample)
-    _loop_hand = compiled.njit(cache=True)(_loop_hand)
-
-_WARM = []
 
 
 def ensure_compiled():
     """Compile (or load from numba's cache) the hand loop now; return it.
 
-    Raises ImportError without numba (see :func:`chisel_analysis.compiled.available`).
+    Raises ImportError without numba (see :func:`chisel_analysis.compiled.available`),
+    and a loop that failed to compile fails again (:class:`chisel_common.jit.Kernels`).
     """
-    compiled.ensure_compiled()
-    if not _WARM:
-        for a in (3, 5):
-            p = compiled.Packed(a)
-            p.columns[:] = np.arange(a)
-            p.pax[compiled.P['input_limit']] = 1.0
-            p.psc[compiled.S['dt']], p.psc[compiled.S['num_translations']] = 1.0, 3
-            h = PackedHand(1)
-            h.hp[11], h.mp[:] = 1.0, (1.0, 1.0, 1.0)
-            h.blow_t, h.blow_v = np.zeros(1), np.ones(1)
-            out = np.zeros((1, compiled.out_columns(a)['drive_velocity_m_s'].stop))
-            _loop_hand(h.open, h.x_int, h.v_int, h.hp, h.mp, h.blow_t, h.blow_v, h.state, 1.0,
-                       np.zeros((1, a)), p.ms, p.vec, p.sc, p.coef, p.pax, p.psc, p.columns,
-                       out)
-        _WARM.append(True)
-    return _loop_hand
+    return _JIT()._loop_hand
+
+
+def _warm_up(k):
+    for a in (3, 5):
+        p = compiled.Packed(a)
+        p.columns[:] = np.arange(a)
+        p.pax[compiled.P['input_limit']] = 1.0
+        p.psc[compiled.S['dt']], p.psc[compiled.S['num_translations']] = 1.0, 3
+        h = PackedHand(1)
+        h.hp[11], h.mp[:] = 1.0, (1.0, 1.0, 1.0)
+        h.blow_t, h.blow_v = np.zeros(1), np.ones(1)
+        out = np.zeros((1, compiled.out_columns(a)['drive_velocity_m_s'].stop))
+        k._loop_hand(h.open, h.x_int, h.v_int, h.hp, h.mp, h.blow_t, h.blow_v, h.state, 1.0,
+                     np.zeros((1, a)), p.ms, p.vec, p.sc, p.coef, p.pax, p.psc, p.columns,
+                     out)
+
+
+_JIT = jit.Kernels(globals(), ('_contact', '_mallet_force', '_hand_sample', '_loop_hand'),
+                   _warm_up, extra=lambda: {'_cycle': compiled.jit_kernels()._cycle})

@@ -175,27 +175,65 @@ import rclpy
 rclpy.init(args=['--ros-args', '-p', 'timing_mode:=realtime'])
 from {module} import {node_class}
 node = {node_class}()
-print('core', node.core.kind, flush=True)
+print('core', node.core.kind, node.core.engine, flush=True)
+print('numba loaded', any(sys.modules.get(m) is not None for m in ('numba', 'llvmlite')),
+      flush=True)
 node.destroy_node()
 rclpy.try_shutdown()
+"""
+
+# Makes every ahead-of-time kernel module (``<package>._*_aot``) unimportable.
+_NO_AOT = """
+class _NoAheadOfTime:
+    def find_spec(self, name, path, target=None):
+        if name.rpartition('.')[2].endswith('_aot'):
+            raise ModuleNotFoundError(f'No module named {name!r}', name=name)
+sys.meta_path.insert(0, _NoAheadOfTime())
 """
 
 
 def node_without_numba(module, node_class, how):
     """Build ``module.node_class`` in a new Python process without numba; return the run.
 
-    ``how``: ``'import_fails'`` (numba made unimportable) or ``'env_disables'``
-    (``CHISEL_NUMBA=0``). The node's process prints ``core <kind>`` on its
-    stdout; the :class:`subprocess.CompletedProcess` has stdout and stderr as text.
+    ``how``:
+
+    - ``'import_fails'``: numba and the package's ahead-of-time kernel module
+      made unimportable (the node must run its Python core);
+    - ``'env_disables'``: ``CHISEL_NUMBA=0`` (the same);
+    - ``'aot_only'``: numba made unimportable, the ahead-of-time module as
+      built (an installed package runs it).
+
+    The node's process prints ``core <kind> <engine>`` and ``numba loaded
+    <bool>`` (numba or llvmlite imported) on its stdout; the
+    :class:`subprocess.CompletedProcess` has stdout and stderr as text.
     """
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.pop('CHISEL_NUMBA', None)
     if how == 'env_disables':
         env['CHISEL_NUMBA'] = '0'
         disable = 'pass'
     elif how == 'import_fails':
+        disable = "sys.modules['numba'] = None" + _NO_AOT
+    elif how == 'aot_only':
         disable = "sys.modules['numba'] = None"
     else:
-        raise ValueError(f"how must be 'import_fails' or 'env_disables', got {how!r}")
+        raise ValueError(f"how must be 'import_fails', 'env_disables' or 'aot_only', got {how!r}")
     code = _NODE_SHIM.format(disable=disable, module=module, node_class=node_class)
     return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           env=env, timeout=120)
+
+
+def build_aot(kernel_module, directory):
+    """Build ``kernel_module``'s ahead-of-time module in ``directory`` as setup.py does; load it.
+
+    Returns the loaded extension module (:func:`chisel_common.aot.compile_module`;
+    a package's sources have none, its install has).
+    """
+    import importlib.util
+
+    from chisel_common import aot
+    path = aot.compile_module(kernel_module, directory)
+    spec = importlib.util.spec_from_file_location(kernel_module.AOT[0], path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

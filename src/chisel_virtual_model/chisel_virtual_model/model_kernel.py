@@ -7,7 +7,8 @@ the exit lookahead and the reference's own contact, the entry re-sync, the
 three translational and the rotational models with their walls, both low-pass
 filters) on flat float64 arrays, the same operations in the same order. The
 simulator's compiled cycle (``chisel_analysis.compiled``) and the
-virtual_model node (:class:`CompiledModel`) both run it. Every coefficient is
+virtual_model node (:class:`CompiledModel`: the package's ahead-of-time module
+``_model_aot``, else numba's JIT, :func:`kernels`) both run it. Every coefficient is
 read from the constructed :class:`ChiselingModel` by :func:`pack_model`:
 nothing is discretized here. Equal to the Python model to 1e-12
 (src/chisel_virtual_model/test/test_model_kernel.py,
@@ -23,11 +24,11 @@ import contextlib
 
 import numpy as np
 
-from chisel_common.jit import njit, unavailable_reason, Warmup
+from chisel_common import jit
 
 __all__ = ['MODEL_PAX', 'MODEL_PSC', 'MODEL_SC', 'PackedModel', 'pack_model', 'load_state',
            'store_state', 'model_cycle', 'output_width', 'CompiledModel', 'PythonModel',
-           'model_core', 'ensure_compiled']
+           'model_core', 'kernels', 'jit_kernels', 'KERNELS', 'AOT']
 
 #: Rows of the model's per-axis parameters ``pax`` (a caller's matrix may go on).
 MODEL_PAX = ('lp_a', 'lp_b', 'input_limit', 'wall_lo', 'wall_hi')
@@ -283,31 +284,39 @@ def _model_step(f_in, x_d, ms, low_pass, last_force, rest_angle, sc, coef, pax, 
                 force)
 
 
-if njit is not None:
-    # Decorating compiles nothing: ensure_compiled() does, before any cycle.
-    _advance_models = njit(cache=True)(_advance_models)
-    model_cycle = njit(cache=True)(model_cycle)
-    _model_step = njit(cache=True)(_model_step)
+#: The kernels, each after those it calls (:func:`chisel_common.jit.jitted`).
+KERNELS = ('_advance_models', 'model_cycle', '_model_step')
+#: The package's ahead-of-time module (setup.py, :mod:`chisel_common.aot`): its
+#: name, and the numba signature of each kernel it exports (the node's one call).
+AOT = ('_model_aot', {'_model_step': 'void(f8[:], f8[:], f8[:, :], f8[:], f8[:], f8[:], f8[:],'
+                                     ' f8[:, :, :, :], f8[:, :], f8[:], f8[:], f8[:])'})
 
 
-def _warm_up():
+def _warm_up(k):
     p = PackedModel(3)
     p.pax[2], p.psc[1], p.psc[10] = 1.0, 1.0, 3
-    _model_step(np.zeros(3), np.zeros(3), p.ms, p.low_pass, p.last_force, p.rest_angle, p.sc,
-                p.coef, p.pax, p.psc, np.zeros(output_width(3)), np.zeros(3))
+    k._model_step(np.zeros(3), np.zeros(3), p.ms, p.low_pass, p.last_force, p.rest_angle, p.sc,
+                  p.coef, p.pax, p.psc, np.zeros(output_width(3)), np.zeros(3))
 
 
-_WARMUP = Warmup(_warm_up)
+_JIT = jit.Kernels(globals(), KERNELS, _warm_up)
 
 
-def ensure_compiled():
-    """Compile (or load from numba's cache) the model's kernel now; return it.
+def jit_kernels():
+    """Return the kernels compiled by numba's JIT (the simulator's cycle calls ``model_cycle``).
+
+    Raises as :class:`chisel_common.jit.Kernels` does.
+    """
+    return _JIT()
+
+
+def kernels():
+    """Return ``(kernels, engine)`` for a node: ``'aot'`` (the package's module) or ``'jit'``.
 
     Called when a :class:`CompiledModel` is built, so no compilation happens
-    on the 1 kHz path; raises as :class:`chisel_common.jit.Warmup` does.
+    on the 1 kHz path; raises as :func:`chisel_common.jit.node_kernels` does.
     """
-    _WARMUP()
-    return _model_step
+    return jit.node_kernels(__package__, AOT, _JIT, _warm_up)
 
 
 class ModelValues:
@@ -335,7 +344,7 @@ class PythonModel:
     """The model's own cycle (``ChiselingModel.step``): the fallback of :class:`CompiledModel`."""
 
     #: What runs the cycle.
-    kind = 'python'
+    kind = engine = 'python'
 
     def __init__(self, model, reason=''):
         self.model = model
@@ -355,17 +364,20 @@ class PythonModel:
 class CompiledModel:
     """One cycle of ``model`` (a ChiselingModel) as one numba call; its state in arrays.
 
+    ``compiled``: ``(kernels, engine)`` to run (default :func:`kernels`).
+
     Raises
     ------
     ImportError
-        Without numba (:func:`ensure_compiled`).
+        Without a compiled kernel (:func:`kernels`).
     """
 
     kind = 'compiled'
     reason = ''
 
-    def __init__(self, model):
-        self._kernel = ensure_compiled()
+    def __init__(self, model, compiled=None):
+        k, self.engine = kernels() if compiled is None else compiled
+        self._kernel = k._model_step
         self.model = model
         self._p = pack_model(model)
         a = model.num_axes
@@ -406,13 +418,12 @@ class CompiledModel:
 def model_core(model):
     """Return the compiled model for ``model``, or its :class:`PythonModel` with the reason.
 
-    The Python model runs without numba and when the kernel fails to compile
-    (as the simulator falls back).
+    The Python model runs without a compiled kernel (no ahead-of-time module
+    and no numba, or ``CHISEL_NUMBA=0``) and when the kernel fails to compile
+    or to run (as the simulator falls back).
     """
     try:
-        ensure_compiled()
-    except ImportError:
-        return PythonModel(model, unavailable_reason())
-    except Exception as exc:  # the kernel failed to compile
+        compiled = kernels()
+    except Exception as exc:  # ImportError: none; else it failed to compile or to run
         return PythonModel(model, f'{type(exc).__name__}: {exc}')
-    return CompiledModel(model)
+    return CompiledModel(model, compiled)

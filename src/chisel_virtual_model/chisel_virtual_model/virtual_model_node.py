@@ -152,7 +152,7 @@ class VirtualModelNode(GraphNode):
     def _health(self):
         with self.core.python() as m:
             rejected = m.rejected_samples
-            values = {'mode': self.mode, 'core': self.core.kind, 'cycles': self.cycles,
+            values = {'mode': self.mode, 'core': self.core.engine, 'cycles': self.cycles,
                       'rejected_samples': rejected, 'stale_cycles': self.stale_cycles,
                       'bad_messages': self.bad_messages,
                       'supported_position_m': m.supported_object.position_m,

@@ -3,9 +3,12 @@
 The simulator's compiled cycle runs the same kernel and is checked against the
 Python cores on every scenario (src/chisel_analysis/test/test_compiled.py);
 here the node's side: :class:`CompiledModel` with its state written back and
-taken again around what the node does with the Python model itself.
+taken again around what the node does with the Python model itself, run by
+both ways of compiling the kernel: numba's JIT, and the ahead-of-time module
+the package builds (compiled here into a temporary directory as setup.py does).
 """
 
+import importlib.util
 import math
 
 import numpy as np
@@ -13,6 +16,7 @@ import pytest
 
 from chisel_common import jit, testing
 from chisel_common.wire import graph_layouts
+from chisel_virtual_model import model_kernel
 from chisel_virtual_model.messages import output_bytes
 from chisel_virtual_model.model_kernel import CompiledModel, PythonModel, model_core
 from chisel_virtual_model.parameters import VIRTUAL_MODEL_PARAMETERS, make_chiseling_model
@@ -21,6 +25,22 @@ needs_numba = pytest.mark.skipif(not jit.available(),
                                  reason=f'numba unavailable: {jit.unavailable_reason()}')
 
 DEFAULTS = {p.name: p.default for p in VIRTUAL_MODEL_PARAMETERS}
+
+
+@pytest.fixture(scope='module')
+def aot_module(tmp_path_factory):
+    """The model's ahead-of-time module, built as setup.py builds it, loaded from its file."""
+    return testing.build_aot(model_kernel, tmp_path_factory.mktemp('aot'))
+
+
+@pytest.fixture(params=['jit', 'aot'])
+def compiled(request):
+    """``(kernels, engine)`` of either way of compiling the model's kernel."""
+    if request.param == 'jit':
+        return model_kernel.jit_kernels(), 'jit'
+    return request.getfixturevalue('aot_module'), 'aot'
+
+
 FIELDS = ('force_n', 'filtered_force_n', 'reference_position_m', 'reference_velocity_m_s',
           'reference_next_position_m', 'reference_next_velocity_m_s', 'feedforward_position_m',
           'feedforward_velocity_m_s', 'proper_feedforward_position_m',
@@ -69,9 +89,9 @@ def _state(model):
 
 @needs_numba
 @pytest.mark.parametrize('axes', [3, 5])
-def test_compiled_model_equals_the_python_model(axes):
+def test_compiled_model_equals_the_python_model(axes, compiled):
     compiled_model, python_model = (make_chiseling_model(_params(axes)) for _ in range(2))
-    fast, reference = CompiledModel(compiled_model), PythonModel(python_model)
+    fast, reference = CompiledModel(compiled_model, compiled), PythonModel(python_model)
     layouts = graph_layouts(axes)
     rng = np.random.default_rng(3)
     x_d = [0.0] * axes
@@ -99,11 +119,11 @@ def test_compiled_model_equals_the_python_model(axes):
 
 
 @needs_numba
-def test_a_rebuilt_model_continues_from_the_compiled_state():
+def test_a_rebuilt_model_continues_from_the_compiled_state(compiled):
     # A live parameter change: the node copies the running state into the new
     # model (ChiselingModel.copy_state_from) and compiles that one.
     model = make_chiseling_model(_params(5))
-    core = CompiledModel(model)
+    core = CompiledModel(model, compiled)
     twin = make_chiseling_model(_params(5))
     rng = np.random.default_rng(5)
     for k in range(700):
@@ -115,7 +135,7 @@ def test_a_rebuilt_model_continues_from_the_compiled_state():
         rebuilt.copy_state_from(old)
     reference = make_chiseling_model(dict(_params(5), **{'low_pass.cutoff_rad_s': 20.0}))
     reference.copy_state_from(twin)
-    new_core = CompiledModel(rebuilt)
+    new_core = CompiledModel(rebuilt, compiled)
     force = _force(700, 5, rng)
     out, want = new_core.step(force, [0.0] * 5), reference.step(force, [0.0] * 5)
     np.testing.assert_allclose(out.reference_next_position_m, want.reference_next_position_m,
@@ -128,7 +148,7 @@ def test_a_node_without_numba_says_so_once_and_runs_the_python_model(how):
     proc = testing.node_without_numba('chisel_virtual_model.virtual_model_node',
                                       'VirtualModelNode', how)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == 'core python'
+    assert proc.stdout.splitlines()[0] == 'core python python'
     lines = [line for line in proc.stderr.splitlines() if 'compiled model unavailable' in line]
     assert len(lines) == 1, proc.stderr
     assert 'the Python model runs' in lines[0]
@@ -140,16 +160,19 @@ def test_without_numba_the_core_is_the_model_itself():
     core = model_core(model)
     if jit.available():
         assert isinstance(core, CompiledModel) and core.model is model
+        # The package's sources (its own tests) have no module built; an install has.
+        built = importlib.util.find_spec(f'chisel_virtual_model.{model_kernel.AOT[0]}')
+        assert core.engine == ('aot' if built is not None else 'jit')
     else:
         assert isinstance(core, PythonModel) and core.reason == jit.unavailable_reason()
 
 
 @needs_numba
 def test_a_kernel_that_fails_to_compile_runs_the_python_model_and_says_why(monkeypatch):
-    from chisel_virtual_model import model_kernel
-
-    def fails():
+    def fails(kernels):
         raise RuntimeError('no code generated')
-    monkeypatch.setattr(model_kernel, '_WARMUP', jit.Warmup(fails))
+    monkeypatch.setattr(model_kernel, 'AOT', ('_no_such_module_aot', {}))  # so: the JIT
+    failing = jit.Kernels(vars(model_kernel), model_kernel.KERNELS, fails)
+    monkeypatch.setattr(model_kernel, '_JIT', failing)
     core = model_core(make_chiseling_model(_params(3)))
     assert isinstance(core, PythonModel) and core.reason == 'RuntimeError: no code generated'
