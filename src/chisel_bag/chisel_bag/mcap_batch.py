@@ -8,14 +8,18 @@ at the same message: the first whose record takes the chunk past
 with one numpy structured array and appends each chunk's records in one write.
 It works on the writer's chunk builder and statistics (mcap 1.6's private
 attributes); a writer without them gets one ``add_message`` per message, the
-same file, slower.
+same file, slower. :class:`MessageAppender` is the same for one message at a
+time (the recorder's realtime path): the record packed with one ``struct``
+call, about a fifth of ``add_message``'s time.
 """
+
+import struct
 
 import numpy as np
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 
-__all__ = ['add_messages', 'add_messages_each', 'in_bulk']
+__all__ = ['add_messages', 'add_messages_each', 'in_bulk', 'MessageAppender']
 
 #: Opcode, record length, channel id, sequence, log time, publish time.
 _MESSAGE_HEADER = np.dtype([('opcode', 'u1'), ('length', '<u8'), ('channel_id', '<u2'),
@@ -36,6 +40,10 @@ class _PackedMessageIndex(MessageIndex):
         stream.write4(len(self.records) * 16)
         stream.write(np.array(self.records, dtype='<u8').reshape(-1).tobytes())
         stream.finish_record()
+
+
+#: The header of ``_MESSAGE_HEADER`` as one ``struct`` (little-endian, no padding).
+_HEADER = struct.Struct('<BQHIQQ')
 
 
 def in_bulk(writer):
@@ -124,3 +132,56 @@ def _append(writer, builder, raw_headers, datas, channel_ids, log_times, offsets
     statistics.message_count += len(datas)
     for channel_id, number in zip(channels[order].tolist(), counts[order].tolist()):
         statistics.channel_message_counts[channel_id] += number
+
+
+class MessageAppender:
+    """``writer.add_message`` one message at a time, in the bytes it writes, faster.
+
+    The statistics, the chunk's message index and times, the record (its
+    header packed in one call) and the chunk's close past ``chunk_size``, in
+    ``Writer.add_message``'s order. A writer without mcap 1.6's attributes
+    (:func:`in_bulk`) gets its own ``add_message``.
+    """
+
+    def __init__(self, writer):
+        self._writer = writer
+        self._bulk = in_bulk(writer)
+        if self._bulk:
+            self._builder = getattr(writer, _BUILDER)
+            self._statistics = getattr(writer, _STATISTICS)
+            self._chunk_size = getattr(writer, _CHUNK_SIZE)
+            self._finalize = getattr(writer, _FINALIZE)
+
+    def add(self, channel_id, sequence, data, log_time, publish_time):
+        """Add one message (``data`` bytes; times non-negative ints [ns])."""
+        if not self._bulk:
+            self._writer.add_message(channel_id, log_time, data, publish_time, sequence)
+            return
+        stats = self._statistics
+        if stats.message_count == 0:
+            stats.message_start_time = log_time
+        elif log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        stats.channel_message_counts[channel_id] += 1
+        stats.message_count += 1
+        builder = self._builder
+        if builder.num_messages == 0:
+            builder.message_start_time = log_time
+        elif log_time < builder.message_start_time:
+            builder.message_start_time = log_time
+        if log_time > builder.message_end_time:
+            builder.message_end_time = log_time
+        index = builder.message_indices.get(channel_id)
+        if not index:
+            index = builder.message_indices[channel_id] = _PackedMessageIndex(
+                channel_id=channel_id, records=[])
+        records = builder.record_writer
+        index.records.append((log_time, records.count))
+        builder.num_messages += 1
+        records.write(_HEADER.pack(Opcode.MESSAGE, len(data) + _HEADER.size - _PREFIX,
+                                   channel_id, sequence, log_time, publish_time))
+        records.write(data)
+        if records.count > self._chunk_size:
+            self._finalize()

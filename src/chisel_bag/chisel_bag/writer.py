@@ -29,7 +29,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from .definitions import message_definition, split_type_name, type_description_hash
 from .errors import BagError
-from .mcap_batch import add_messages
+from .mcap_batch import add_messages, MessageAppender
 from .metadata import (CUSTOM_DATA_RECORD, DEFAULT_CHUNK_SIZE, LIBRARY, MCAP_PROFILE,
                        SCHEMA_ENCODING, SERIALIZATION_FORMAT, TopicStats, add_rosbag2_record,
                        bag_metadata, write_metadata_yaml)
@@ -253,6 +253,7 @@ class BagWriter:
                 use_chunking=True, use_statistics=True, use_summary_offsets=True,
                 enable_crcs=True)
             _compact_chunk_index(self._writer)
+            self._append = MessageAppender(self._writer).add
             self._writer.start(profile=MCAP_PROFILE, library=LIBRARY)
             if self.custom_data_of:
                 # Also up front, so that a repaired bag keeps the run facts.
@@ -359,28 +360,34 @@ class BagWriter:
         """
         if publish_time_ns is None:
             publish_time_ns = log_time_ns
-        for label, value in (('log_time_ns', log_time_ns), ('publish_time_ns', publish_time_ns)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f'{label} must be a non-negative int, got {value!r}')
-        if not isinstance(data, (bytes, bytearray, memoryview)):
-            raise ValueError(f'data must be bytes, got {type(data).__name__}')
+        elif type(publish_time_ns) is not int or publish_time_ns < 0:
+            _check_time('publish_time_ns', publish_time_ns)
+        if type(log_time_ns) is not int or log_time_ns < 0:
+            _check_time('log_time_ns', log_time_ns)
+        if type(data) is not bytes:
+            if not isinstance(data, (bytes, bytearray, memoryview)):
+                raise ValueError(f'data must be bytes, got {type(data).__name__}')
+            data = bytes(data)
         with self._lock:
             self._check_open()
             channel_id = self._channel_ids.get(topic)
             if channel_id is None:
                 raise ValueError(f'unknown topic {topic!r}; call add_topic first')
+            sequence = self._sequences[topic]
             try:
-                self._writer.add_message(channel_id, log_time_ns, bytes(data), publish_time_ns,
-                                         self._sequences[topic] & 0xFFFFFFFF)
+                self._append(channel_id, sequence & 0xFFFFFFFF, data, log_time_ns,
+                             publish_time_ns)
             except OSError as error:
                 raise self._fail(error) from error
-            self._sequences[topic] += 1
+            self._sequences[topic] = sequence + 1
             self._topics[topic].message_count += 1
             self._message_count += 1
-            self._start_ns = log_time_ns if self._start_ns is None else min(
-                self._start_ns, log_time_ns)
-            self._end_ns = log_time_ns if self._end_ns is None else max(
-                self._end_ns, log_time_ns)
+            if self._start_ns is None:
+                self._start_ns = self._end_ns = log_time_ns
+            elif log_time_ns < self._start_ns:
+                self._start_ns = log_time_ns
+            elif log_time_ns > self._end_ns:
+                self._end_ns = log_time_ns
             if self._flush_interval_s is not None:
                 now = time.monotonic()
                 if now - self._last_flush >= self._flush_interval_s:
@@ -567,6 +574,12 @@ class BagWriter:
         end = self._end_ns or 0
         entries = [(self._mcap_path.name, start, end, self._message_count)]
         return bag_metadata(entries, list(self._topics.values()), self.custom_data_of)
+
+
+def _check_time(label, value):
+    """Raise the ValueError of a time that is not a non-negative int (a bool is not)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f'{label} must be a non-negative int, got {value!r}')
 
 
 def _times(label, values, n):

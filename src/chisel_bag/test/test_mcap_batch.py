@@ -1,8 +1,10 @@
-"""Writing in bulk against mcap's own ``add_message`` one message at a time.
+"""Writing in bulk, and one at a time, against mcap's own ``add_message``.
 
-The reference is the same messages through :meth:`BagWriter.write` (one
-``mcap.writer.Writer.add_message`` each): the files must be equal byte for
-byte, and mcap's reader must read back every message as it was given.
+The reference is mcap's ``Writer.add_message``, one message at a time, on a
+plain writer: :func:`add_messages` (the batches) and :class:`MessageAppender`
+(what :meth:`BagWriter.write` calls) must write the same file byte for byte.
+Through :class:`BagWriter`, ``write`` and ``write_many`` must write the same
+files, and mcap's reader must read back every message as it was given.
 """
 
 import io
@@ -12,7 +14,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from chisel_bag.mcap_batch import add_messages, add_messages_each, in_bulk
+from chisel_bag.mcap_batch import add_messages, add_messages_each, in_bulk, MessageAppender
 from chisel_bag.writer import BagWriter
 
 TOPICS = {'/wrench': 'geometry_msgs/msg/WrenchStamped',
@@ -108,6 +110,19 @@ def test_add_messages_equals_add_message_on_a_plain_writer():
     messages = _messages(900, seed=3)
     for chunk_size in (1, 1000, 1 << 20):
         assert _raw_mcap(add_messages, messages, chunk_size) == _raw_mcap(
+            add_messages_each, messages, chunk_size)
+
+
+def _add_one_by_one(writer, channel_ids, sequences, datas, log_times, publish_times):
+    add = MessageAppender(writer).add
+    for args in zip(channel_ids, sequences, datas, log_times, publish_times, strict=True):
+        add(*args)
+
+
+def test_one_message_at_a_time_equals_add_message_on_a_plain_writer():
+    messages = _messages(900, seed=5)
+    for chunk_size in (1, 1000, 1 << 20):
+        assert _raw_mcap(_add_one_by_one, messages, chunk_size) == _raw_mcap(
             add_messages_each, messages, chunk_size)
 
 

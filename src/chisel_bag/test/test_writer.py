@@ -296,6 +296,27 @@ def test_unknown_topic_and_type(tmp_path):
             writer.write('/wrench', b'', 1.5)
 
 
+@pytest.mark.parametrize('bad', [-1, 1.0, True, np.int64(5), None, '7'])
+def test_a_bad_time_or_data_is_refused_and_nothing_is_written(tmp_path, bad):
+    with BagWriter(tmp_path / 'b', flush_interval_s=None) as writer:
+        writer.add_topic('/wrench', WRENCH)
+        if bad is not None:
+            with pytest.raises(ValueError, match='log_time_ns must be a non-negative int'):
+                writer.write('/wrench', b'x', bad)
+            with pytest.raises(ValueError, match='publish_time_ns must be a non-negative int'):
+                writer.write('/wrench', b'x', T0_NS, bad)
+        for data in ('x', [1], 7):
+            with pytest.raises(ValueError, match='data must be bytes'):
+                writer.write('/wrench', data, T0_NS)
+        assert writer.message_count == 0
+        writer.write('/wrench', bytearray(b'ab'), T0_NS)
+        writer.write('/wrench', memoryview(b'cd'), T0_NS + 1, T0_NS)
+    with open(tmp_path / 'b' / 'b_0.mcap', 'rb') as stream:
+        got = [(m.data, m.log_time, m.publish_time, m.sequence)
+               for _, _, m in make_reader(stream).iter_messages()]
+    assert got == [(b'ab', T0_NS, T0_NS, 0), (b'cd', T0_NS + 1, T0_NS, 1)]
+
+
 def test_close_after_a_failing_finish_closes_the_file_and_reports(tmp_path):
     writer = BagWriter(tmp_path / 'broken', flush_interval_s=None)
     writer.add_topic('/wrench', WRENCH)
