@@ -47,9 +47,13 @@ from .writer import BagWriter
 #: A recorder writing as idle work closes its chunks itself, when the control
 #: loop's next deadline leaves time: at IDLE_CHUNK_SIZE (closing a 16 KiB chunk
 #: takes ~0.2 ms, a 64 KiB one ~0.5 ms, the 4 MiB writer limit 25-50 ms),
-#: or at IDLE_CHUNK_FORCE whatever the deadline (a loop that never idles).
+#: or at IDLE_CHUNK_FORCE whatever the deadline (a loop that never idles: at
+#: 2 kHz with five axes the container's loop rarely has CLOSE_CHUNK_NS to
+#: spare; forced at 128 KiB, its longest idle writes took 1.7-4.4 ms and the
+#: drive missed 87-242 of 16 000 ticks in 8 s, at 32 KiB 45-106;
+#: docs/results.md, "Forced chunk closes at 2 kHz").
 IDLE_CHUNK_SIZE = 16 * 1024
-IDLE_CHUNK_FORCE = 128 * 1024
+IDLE_CHUNK_FORCE = 32 * 1024
 IDLE_CHUNK_LIMIT = 4 * 1024 * 1024
 #: Idle time [ns] needed to close a chunk, and to write one message.
 CLOSE_CHUNK_NS = 300_000
