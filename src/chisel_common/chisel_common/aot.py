@@ -2,10 +2,10 @@
 
 The model's and the law's packages build their kernel into an extension
 module when they are built (``colcon build``, their setup.py: :func:`build_py`).
-A node imports that module instead of numba: no numba import (0.44 s), no
-LLVM at start (0.42 s for the first kernel loaded from numba's cache), and
-about 0.46 GB less memory to lock (docs/design.md, *Compiled cores*,
-"Ahead of time").
+A node imports that module instead of numba: no numba import and no LLVM
+at start (the node is built in 0.1 s instead of 0.7 s), about 100 MB less
+resident memory, less to lock (docs/design.md, *Compiled cores*, "Ahead of
+time").
 
 The module is compiled from the same copies of the kernel functions as
 numba's JIT compiles (:func:`chisel_common.jit.jitted`): one source, two

@@ -14,8 +14,8 @@ A kernel is a plain Python function in its module (``law_cycle`` in
 
 numba is imported on the first :func:`available` or :class:`Kernels` call,
 not with this module: a node that runs an ahead-of-time kernel never imports
-it (0.44 s, and LLVM's 0.4 s and ~0.46 GB of locked memory when it compiles
-or loads a kernel).
+it (numba's import and LLVM's start take about 0.6 s and 100 MB when a
+process compiles or loads a kernel).
 """
 
 import importlib
