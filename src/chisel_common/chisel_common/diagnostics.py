@@ -3,10 +3,11 @@
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 
 from chisel_common import topics
+from chisel_common.wire import encode_diagnostic_array
 
 __all__ = ['LatencyStats', 'Diagnostics']
 
@@ -85,8 +86,8 @@ class Diagnostics:
 
     In a process with a :class:`~chisel_common.loop.ControlLoop` (the
     context's ``loop``) the status is published as the loop's idle work (when
-    due, and when the next deadline leaves time: building a
-    ``DiagnosticArray`` takes a few hundred microseconds in the loaded loop);
+    due, and when the next deadline leaves time: a node's status takes some
+    40 us to build and publish, a few times that in the loaded loop);
     without one on a steady-clock rcl timer.
 
     Parameters
@@ -104,7 +105,6 @@ class Diagnostics:
     PUBLISH_NS = 500_000
 
     def __init__(self, node, values, rate_hz=5.0, context=None):
-        self._classes = (DiagnosticArray, DiagnosticStatus, KeyValue)
         self._node = node
         self._values = values
         self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
@@ -129,15 +129,16 @@ class Diagnostics:
         return False
 
     def publish(self):
-        """Publish the node's status now."""
-        array_cls, status_cls, kv_cls = self._classes
+        """Publish the node's status now, as CDR bytes (``wire.encode_diagnostic_array``)."""
         level, message, values = self._values()
-        status = status_cls(level=level, name=f'chisel/{self._node.get_name()}',
-                            message=message, hardware_id=self._node.get_fully_qualified_name())
-        status.values = [kv_cls(key=str(k), value=_fmt(v)) for k, v in values.items()]
-        msg = array_cls(status=[status])
-        msg.header.stamp = self._node.get_clock().now().to_msg()
-        self._pub.publish(msg)
+        if isinstance(level, bytes):  # DiagnosticStatus.OK/WARN/ERROR are one byte
+            level = level[0]
+        node = self._node
+        data = encode_diagnostic_array(
+            node.get_clock().now().nanoseconds, '',
+            [(level, f'chisel/{node.get_name()}', message, node.get_fully_qualified_name(),
+              [(str(k), _fmt(v)) for k, v in values.items()])])
+        self._pub.publish(data)
 
 
 def _fmt(value):

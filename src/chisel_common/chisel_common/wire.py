@@ -26,7 +26,8 @@ message from another publisher (other joint order, other frame id) is read
 correctly, just slower. ``encode_many`` encodes a whole run's arrays at once:
 one numpy structured array with the layout's record, the same bytes.
 :func:`encode_clock`/:func:`decode_clock` and
-:func:`decode_diagnostic_array` cover the auxiliary messages the graph uses.
+:func:`encode_diagnostic_array`/:func:`decode_diagnostic_array` cover the
+auxiliary messages the graph uses.
 """
 
 import functools
@@ -39,7 +40,7 @@ from . import topics
 __all__ = [
     'CdrError', 'JointStateLayout', 'WrenchLayout', 'decode_joint_state', 'decode_wrench',
     'joint_values', 'stamp_ns', 'GraphLayouts', 'graph_layouts', 'encode_clock',
-    'decode_clock', 'decode_diagnostic_array',
+    'decode_clock', 'encode_diagnostic_array', 'decode_diagnostic_array',
 ]
 
 _NS = 1_000_000_000
@@ -430,6 +431,51 @@ def decode_wrench(data):
     r = _Reader(data)
     t_ns, frame_id = r.header()
     return {'t_ns': t_ns, 'frame_id': frame_id, 'wrench': r.doubles(6)}
+
+
+def encode_diagnostic_array(t_ns, frame_id, statuses):
+    """Return the CDR bytes of a ``diagnostic_msgs/msg/DiagnosticArray``.
+
+    ``statuses``: ``(level, name, message, hardware_id, [(key, value), ...])``
+    per ``DiagnosticStatus`` (``level`` an int 0-255, the rest str). Canonical
+    CDR as the layouts write it (zero padding, the exact length): what rclpy's
+    serializer writes for the same message but for its uninitialised padding.
+    A node's status with 17 values: 25 us, against 58 us to build it as
+    message objects and serialize them (docs/results.md, "Forced chunk closes
+    at 2 kHz").
+    """
+    parts = [_HEADER]
+    pos = 0
+
+    def string(text):
+        nonlocal pos
+        raw = text.encode()
+        pad = (-pos) % 4
+        parts.append(b'\x00' * pad + _U32.pack(len(raw) + 1) + raw + b'\x00')
+        pos += pad + 5 + len(raw)
+
+    def count(n):
+        nonlocal pos
+        pad = (-pos) % 4
+        parts.append(b'\x00' * pad + _U32.pack(n))
+        pos += pad + 4
+
+    t_ns = int(t_ns)
+    parts.append(_STAMP.pack(t_ns // _NS, t_ns % _NS))
+    pos = 8
+    string(frame_id)
+    count(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        parts.append(_U8.pack(level))
+        pos += 1
+        string(name)
+        string(message)
+        string(hardware_id)
+        count(len(values))
+        for key, value in values:
+            string(key)
+            string(value)
+    return b''.join(parts)
 
 
 def decode_diagnostic_array(data):

@@ -163,6 +163,25 @@ def test_diagnostic_array_decodes_what_rclpy_serializes():
         wire.decode_diagnostic_array(bytes(serialize_message(msg))[:40])
 
 
+def test_diagnostic_array_encodes_what_rclpy_reads():
+    statuses = [(1, 'chisel/admittance', 'stale inputs', '/chisel/admittance',
+                 [('stale_cycles', '3'), ('mode', 'lockstep'), ('weights', '1.000 0.000'),
+                  ('größe', 'ünicode'), ('', '')]),
+                (0, 'drive_sim', '', 'sim', []),
+                (255, 'a', 'bc', 'def', [('k', 'v' * 7)])]
+    data = wire.encode_diagnostic_array(T_NS, 'f', statuses)
+    msg = deserialize_message(data, DiagnosticArray)  # rclpy's reader, independent
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (T_NS // 10**9, T_NS % 10**9)
+    assert msg.header.frame_id == 'f'
+    assert [(ord(s.level), s.name, s.message, s.hardware_id,
+             [(kv.key, kv.value) for kv in s.values]) for s in msg.status] == statuses
+    # rclpy writes the same length; its padding bytes are not initialised, ours are zero.
+    assert len(bytes(serialize_message(msg))) == len(data)
+    assert wire.decode_diagnostic_array(data)['status'][0]['values']['größe'] == 'ünicode'
+    empty = wire.encode_diagnostic_array(0, '', [])
+    assert deserialize_message(empty, DiagnosticArray).status == []
+
+
 def test_other_publishers_layouts_are_read_by_name():
     # Another tool's JointState: other joint order, a frame id, extra joints.
     layout = wire.graph_layouts(3).joint_states
