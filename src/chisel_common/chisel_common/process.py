@@ -24,6 +24,7 @@ import gc
 import os
 import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -77,6 +78,15 @@ MANAGED_LINGER_S = 0.1
 #: below the supervisor's 5 s before SIGKILL, so a process that hangs in its
 #: teardown leaves in its log where it hung (docs/design.md, *Faults and restarts*).
 TEARDOWN_DUMP_S = 4.0
+
+#: rclpy's ``destroy_node`` and ``shutdown`` at the end of a process get this
+#: long [s]; past it the process writes every thread's stack and one line and
+#: exits with its code without them, before the supervisor's SIGKILL at 5 s.
+#: ``destroy_node`` can wait for ever for its handle to be "not in use" after
+#: the EventsExecutor's shutdown (seen once in a fresh clone on 2026-12-24:
+#: a floor process that had logged its figures; docs/design.md, *Faults and
+#: restarts*).
+DESTROY_LIMIT_S = 3.0
 
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 
@@ -237,6 +247,36 @@ def main(node_factory, args=None, name='node', priority_below=0):
     return run_nodes([node_factory], args=args, name=name, priority_below=priority_below)
 
 
+def _destroy_within(nodes, name, code, fatal):
+    """Destroy ``nodes`` and shut rclpy down, or exit with ``code`` after DESTROY_LIMIT_S.
+
+    The process's work is done (its figures logged, its bag finalized): a hang
+    in rclpy's own teardown must not turn that into a SIGKILL. The destroying
+    runs on a thread of its own; if it is not done in time, every thread's
+    stack and one line go to stderr (then the nodes' ``fatal`` lines, which
+    are always the last) and the process ends with ``os._exit(code)``.
+    """
+    done = threading.Event()
+
+    def destroy():
+        try:
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            done.set()
+    threading.Thread(target=destroy, name='destroy_nodes', daemon=True).start()
+    if not done.wait(DESTROY_LIMIT_S):
+        faulthandler.dump_traceback(all_threads=True)
+        print(f'{name}: rclpy did not finish destroying the nodes within'
+              f' {DESTROY_LIMIT_S:g} s (stacks above); exiting without it',
+              file=sys.stderr, flush=True)
+        if fatal:
+            print('\n'.join(fatal), file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(code)
+
+
 def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin=None,
               intra_process=None, priority_below=0):
     """Run several nodes in one process under one executor until SIGINT/SIGTERM.
@@ -354,11 +394,9 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
         finally:
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
-            for node in nodes:
-                node.destroy_node()
-        rclpy.try_shutdown()
+            fatal = [n.fatal for n in nodes if getattr(n, 'fatal', None)]
+            _destroy_within(nodes, name, 2 if fatal else code, fatal)
         faulthandler.cancel_dump_traceback_later()
-        fatal = [n.fatal for n in nodes if getattr(n, 'fatal', None)]
         if fatal:
             # A node found at run time that it cannot go on: its one-line
             # reason is the last thing the process prints.

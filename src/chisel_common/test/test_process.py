@@ -1,4 +1,6 @@
-"""chisel_common.process: realtime scheduling says what it set, or why not."""
+"""chisel_common.process: realtime scheduling says what it set, or why not; teardown."""
+
+import pytest
 
 from chisel_common.process import realtime_scheduling
 
@@ -56,3 +58,47 @@ def test_a_hung_teardown_leaves_every_threads_stack_in_the_log():
     quick = _run_slow_teardown(0.0)
     assert quick.returncode == 0, quick.stderr
     assert 'Timeout' not in quick.stderr, quick.stderr
+
+
+# A node whose destroy_node never returns (as rclpy's did once, waiting for its
+# handle after the EventsExecutor's shutdown), run in its own process.
+_HUNG_DESTROY = '''
+import sys, threading
+import rclpy.node
+from chisel_common import process
+
+process.DESTROY_LIMIT_S = 0.5
+
+
+class HungDestroy(rclpy.node.Node):
+    done = True
+    fatal = sys.argv[1] or None
+
+    def __init__(self, process_context):
+        super().__init__('hung_destroy')
+
+    def destroy_node(self):
+        threading.Event().wait()
+
+
+sys.exit(process.run_nodes([HungDestroy], args=[], realtime=False))
+'''
+
+
+@pytest.mark.parametrize('fatal', ['', 'hung_destroy: a reason it could not go on'])
+def test_a_hung_destroy_node_ends_the_process_with_its_code_and_says_where(fatal):
+    import os
+    import subprocess
+    import sys
+    import time
+    t0 = time.monotonic()
+    run = subprocess.run([sys.executable, '-c', _HUNG_DESTROY, fatal], env=dict(os.environ),
+                         capture_output=True, text=True, timeout=60)
+    assert time.monotonic() - t0 < 30.0
+    assert run.returncode == (2 if fatal else 0), run.stderr
+    lines = run.stderr.rstrip().splitlines()
+    assert 'in destroy_node' in run.stderr  # every thread's stack: where it hung
+    done = [i for i, line in enumerate(lines) if 'did not finish destroying the nodes' in line]
+    assert len(done) == 1, run.stderr
+    if fatal:
+        assert lines[-1] == fatal  # the reason stays the last line
