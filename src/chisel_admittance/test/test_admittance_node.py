@@ -68,6 +68,12 @@ def test_a_resynced_reference_commands_zero_then_fades_in(node):
     from chisel_common.testing import RawListener
     from chisel_common.wire import graph_layouts
     from sensor_msgs.msg import JointState
+    # The inputs are stamped with the node's clock as they are fed: a test
+    # process stalled past the 3 ms watchdog on a loaded machine (the package
+    # suites run two at a time) would trip it and miss a cycle (seen in a
+    # fresh clone: 149 cycles). The watchdog is not what this test is about.
+    result = node.set_parameters([Parameter('watchdog.timeout_s', value=1.0)])[0]
+    assert result.successful, result.reason
     node.trigger_activate()
     with RawListener(JointState, topics.COMMAND) as listener:
         assert listener.wait_for(lambda: node.pub_command.get_subscription_count() == 1)
