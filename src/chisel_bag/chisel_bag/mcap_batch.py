@@ -124,14 +124,18 @@ def _append(writer, builder, raw_headers, datas, channel_ids, log_times, offsets
         index.records.extend(zip(log_times[mine].tolist(), offsets[mine].tolist()))
     low, high = int(log_times.min()), int(log_times.max())
     statistics = getattr(writer, _STATISTICS)
-    for counter, empty in ((builder, builder.num_messages == 0),
-                           (statistics, statistics.message_count == 0)):
-        counter.message_start_time = low if empty else min(counter.message_start_time, low)
-        counter.message_end_time = max(counter.message_end_time, high)
+    _widen(builder, builder.num_messages == 0, low, high)
+    _widen(statistics, statistics.message_count == 0, low, high)
     builder.num_messages += len(datas)
     statistics.message_count += len(datas)
     for channel_id, number in zip(channels[order].tolist(), counts[order].tolist()):
         statistics.channel_message_counts[channel_id] += number
+
+
+def _widen(counter, empty, low, high):
+    """Widen the message time span of ``counter`` (a chunk builder or the statistics)."""
+    counter.message_start_time = low if empty else min(counter.message_start_time, low)
+    counter.message_end_time = max(counter.message_end_time, high)
 
 
 class MessageAppender:
@@ -158,21 +162,11 @@ class MessageAppender:
             self._writer.add_message(channel_id, log_time, data, publish_time, sequence)
             return
         stats = self._statistics
-        if stats.message_count == 0:
-            stats.message_start_time = log_time
-        elif log_time < stats.message_start_time:
-            stats.message_start_time = log_time
-        if log_time > stats.message_end_time:
-            stats.message_end_time = log_time
+        _widen(stats, stats.message_count == 0, log_time, log_time)
         stats.channel_message_counts[channel_id] += 1
         stats.message_count += 1
         builder = self._builder
-        if builder.num_messages == 0:
-            builder.message_start_time = log_time
-        elif log_time < builder.message_start_time:
-            builder.message_start_time = log_time
-        if log_time > builder.message_end_time:
-            builder.message_end_time = log_time
+        _widen(builder, builder.num_messages == 0, log_time, log_time)
         index = builder.message_indices.get(channel_id)
         if not index:
             index = builder.message_indices[channel_id] = _PackedMessageIndex(
