@@ -55,11 +55,21 @@ $(LIVE_CLIENT): test/live_client/package.json test/live_client/package-lock.json
 		npm ci --prefix test/live_client --no-audit --no-fund --loglevel=error; \
 	else echo 'make test: no node: test/test_live.py will be skipped'; fi
 
+# The workspace tests two at a time (pytest-xdist, a test module per worker): one at a
+# time they waited on realtime runs and processes more than they computed (0.83 core
+# on average). Tests marked `serial` (they judge a realtime graph by what the test
+# process receives) then run alone. TEST_WORKERS=0 runs every test one at a time.
+# docs/results.md, "The test suite".
+TEST_WORKERS ?= $(shell [ "$$(nproc)" -ge 2 ] && echo 2 || echo 0)
+
 test: build $(LIVE_CLIENT)
 	$(RUN) colcon test --return-code-on-test-failure --event-handlers console_direct- \
 		--pytest-args -q -p no:cacheprovider
 	$(RUN) colcon test-result --verbose
-	$(RUN) python -m pytest -q -p no:cacheprovider --durations=15 test
+	$(RUN) python -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadscope \
+		-m 'not serial' --durations=15 test; side_by_side=$$?; \
+		python -m pytest -q -p no:cacheprovider -m serial --durations=5 test \
+		&& exit $$side_by_side
 
 bench: build
 	rm -rf $(OUT)/bench

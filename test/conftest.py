@@ -3,7 +3,9 @@
 Every test run gets its own ``ROS_DOMAIN_ID`` (one of 100-199 that no other claiming
 test session on this machine holds, ``chisel_common.testing.claim_dds_domain``) and
 keeps discovery on this machine; every process a test starts is stopped (SIGINT,
-then SIGKILL) in the fixture's teardown.
+then SIGKILL) in the fixture's teardown. ``make test`` runs the tests two at a time
+(pytest-xdist: each worker is a session of its own, with its own domain), then the
+tests marked ``serial`` one at a time.
 """
 
 from pathlib import Path
@@ -29,6 +31,13 @@ EXECUTABLES = {
     'recorder': ('chisel_bag', 'recorder'),
     'container': ('chisel_bringup', 'container'),
 }
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        'markers', 'serial: the test judges a realtime graph by what the test process itself'
+        ' receives, so a test beside it (another worker) would starve that process, not the'
+        ' graph; make test runs them after the others, one at a time')
 
 
 @pytest.fixture(scope='session', autouse=True)

@@ -31,6 +31,10 @@ from chisel_common import topics
 
 from conftest import CONFIG, EXECUTABLES, WORKSPACE
 
+#: The test process judges the graph's timing from what it receives: run alone
+#: (``make test`` runs these after the others, one at a time; conftest.py).
+pytestmark = pytest.mark.serial
+
 STOP_10_PERCENT_S = 0.020
 AT_REST_S = 0.050
 AT_REST_M_S = 1e-4

@@ -236,6 +236,7 @@ scenario:
 '''
 
 
+@pytest.mark.serial  # judged from this process's subscriptions, at 1 kHz (conftest.py)
 def test_realtime_nodes_publish_and_faults(processes, test_node, tmp_path):
     from geometry_msgs.msg import WrenchStamped
 

@@ -23,6 +23,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from lifecycle_msgs.msg import State, TransitionEvent
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 import numpy as np
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
@@ -34,6 +35,10 @@ from chisel_common import topics
 from chisel_common.params import NAMESPACE
 from chisel_common.qos import realtime_qos, status_qos
 from chisel_common.wire import graph_layouts
+
+#: The test process judges the graph's timing from what it receives: run alone
+#: (``make test`` runs these after the others, one at a time; conftest.py).
+pytestmark = pytest.mark.serial
 
 #: The test node's name: the drive's ``command_source``.
 COMMANDER = 'lifecycle_test'

@@ -295,11 +295,17 @@ def _send_text(sock, text):
     sock.sendall(header + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
 
 
-def slow_client(port, seconds, out):
-    """Subscribe to every channel, then never read: a client that cannot keep up.
+#: The bridge's line when it gives up on a client's outbox.
+FULL = re.compile(r'outbox for client 127\.0\.0\.1:\d+ full')
+
+
+def slow_client(port, leave, out):
+    """Subscribe to every channel, then never read until ``leave()``: a client that cannot keep up.
 
     A plain socket with a small receive buffer (RFC 6455 by hand, so nothing
-    reads on its behalf); ``out`` gets the subscribed topics and what happened.
+    reads on its behalf); ``out`` gets the subscribed topics. It leaves when
+    told, not after a fixed time: a fixed 5 s closed it before its outbox
+    filled when a loaded machine started the graph slowly.
     """
     deadline = time.monotonic() + 60.0
     while True:
@@ -332,22 +338,35 @@ def slow_client(port, seconds, out):
                     for i, ch in enumerate(new, 1)]}))
                 channels += new
         out['topics'] = sorted(ch['topic'] for ch in channels)
-        time.sleep(seconds)  # reads nothing: the server's sends pile up
+        deadline = time.monotonic() + 60.0
+        while not leave() and time.monotonic() < deadline:
+            time.sleep(0.05)  # reads nothing: the server's sends pile up
 
 
 def test_a_client_that_does_not_read_does_not_hold_the_loop(tmp_path):
     port = free_port()
-    seen = {}
-    thread = threading.Thread(target=slow_client, args=(port, 5.0, seen), daemon=True)
+    seen, done = {}, threading.Event()
+    log = tmp_path / 'run' / 'logs' / 'container.log'
+
+    def leave():
+        # Once the server has given up on it, or the run is over: what the
+        # server then sends to the closed socket fails (one line, below).
+        return done.is_set() or log.is_file() and FULL.search(log.read_text()) is not None
+
+    thread = threading.Thread(target=slow_client, args=(port, leave, seen), daemon=True)
     thread.start()
-    result = run_graph(CONFIG, SCENARIO, 'two_dof', 'realtime', tmp_path / 'run',
-                       duration_s=4.0, live_port=port)
+    try:
+        result = run_graph(CONFIG, SCENARIO, 'two_dof', 'realtime', tmp_path / 'run',
+                           duration_s=4.0, live_port=port)
+    finally:
+        done.set()
     thread.join(30)
     assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
     assert seen['topics'] == sorted(LIVE_TOPICS)
-    log = Path(result.logs['container']).read_text()
+    assert Path(result.logs['container']) == log
+    log = log.read_text()
     # The server gave up on the client's outbox (its oldest messages are dropped) ...
-    assert re.search(r'outbox for client 127\.0\.0\.1:\d+ full', log), log[-2000:]
+    assert FULL.search(log), log[-2000:]
     # Its backlog failing once it has gone is one line, not one a message.
     assert log.count('Error sending message to client') <= 1, log[-2000:]
     # ... and the loop went on: every cycle in the bag, none lost.

@@ -22,6 +22,10 @@ from chisel_common.testing import free_udp_port
 
 from conftest import CONFIG, WORKSPACE, stop_process
 
+#: The test process judges the graph's timing from what it receives: run alone
+#: (``make test`` runs these after the others, one at a time; conftest.py).
+pytestmark = pytest.mark.serial
+
 COUNTS_PER_FORCE = 2_000_000.0
 COUNTS_PER_TORQUE = 500_000.0
 #: The summary line ``chisel netft-sim`` prints when it stops.
