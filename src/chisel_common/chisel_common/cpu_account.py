@@ -9,7 +9,10 @@ logs one ``cpu account: {json}`` line. Besides the callbacks the line carries
 what the executor's thread spent outside them (rclpy's wait, take and
 dispatch, the loop itself) and what the process's other threads spent (the
 DDS receive and event threads), over the same span: from the first spin to
-shutdown. docs/results.md, "Where the processes shape spends its CPU".
+shutdown. Each key also carries its longest call and how many calls took
+:data:`LONG_NS` or more of CPU: at 2 kHz a period is 500 us, and one long call
+is a missed tick however small the key's sum. docs/results.md, "Where the
+processes shape spends its CPU".
 Off (the default) nothing is wrapped and nothing is timed.
 """
 
@@ -20,6 +23,8 @@ import time
 __all__ = ['CpuAccount', 'account_from_env', 'parse_cpu_account']
 
 _PREFIX = 'cpu account: '
+#: A call of this much CPU time or more [ns] is counted as long (a fifth of the 2 kHz period).
+LONG_NS = 100_000
 
 
 class CpuAccount:
@@ -28,6 +33,8 @@ class CpuAccount:
     def __init__(self):
         self._ns, self._calls = {}, {}
         self._step_ns, self._step_calls = {}, {}
+        #: Per key (callbacks and steps): the longest call [ns], the calls >= LONG_NS.
+        self._max, self._long = {}, {}
         self._start = None
 
     def wrap(self, key, callback, step=False):
@@ -38,16 +45,22 @@ class CpuAccount:
         """
         clock = time.thread_time_ns
         ns, calls = (self._step_ns, self._step_calls) if step else (self._ns, self._calls)
-        ns.setdefault(key, 0)
-        calls.setdefault(key, 0)
+        longest, long_calls = self._max, self._long
+        for table in (ns, calls, longest, long_calls):
+            table.setdefault(key, 0)
 
         def timed(*args, **kwargs):
             t0 = clock()
             try:
                 return callback(*args, **kwargs)
             finally:
-                ns[key] += clock() - t0
+                took = clock() - t0
+                ns[key] += took
                 calls[key] += 1
+                if took > longest[key]:
+                    longest[key] = took
+                if took >= LONG_NS:
+                    long_calls[key] += 1
         return timed
 
     def start(self):
@@ -57,19 +70,22 @@ class CpuAccount:
     def report(self):
         """Return ``{'wall_s', 'process_s', 'callbacks': {...}, 'loop': {...}}``.
 
-        Each maps key -> ``{'s', 'calls', 'us_per_call'}``. ``callbacks`` also
+        Each maps key -> ``{'s', 'calls', 'us_per_call', 'max_us', 'long_calls'}``
+        (``long_calls``: calls of :data:`LONG_NS` or more). ``callbacks`` also
         holds ``executor thread, outside callbacks`` and ``other threads``
         (both with 0 calls); ``loop`` the loop's steps, inclusive of the
         callbacks they ran; all of it over the span since :meth:`start`.
         """
         thread, proc, wall = time.thread_time_ns(), time.process_time_ns(), time.monotonic_ns()
         t0, p0, w0 = self._start or (thread, proc, wall)
-        out, loop = _table(self._ns, self._calls), _table(self._step_ns, self._step_calls)
+        out = self._table(self._ns, self._calls)
+        loop = self._table(self._step_ns, self._step_calls)
         inside = sum(self._ns.values())
         out['executor thread, outside callbacks'] = {
-            's': round((thread - t0 - inside) * 1e-9, 4), 'calls': 0, 'us_per_call': None}
+            's': round((thread - t0 - inside) * 1e-9, 4), 'calls': 0, 'us_per_call': None,
+            'max_us': None, 'long_calls': None}
         out['other threads'] = {'s': round(((proc - p0) - (thread - t0)) * 1e-9, 4), 'calls': 0,
-                                'us_per_call': None}
+                                'us_per_call': None, 'max_us': None, 'long_calls': None}
         return {'wall_s': round((wall - w0) * 1e-9, 3), 'process_s': round((proc - p0) * 1e-9, 4),
                 'callbacks': out, 'loop': loop}
 
@@ -77,14 +93,15 @@ class CpuAccount:
         """Return the one log line of :meth:`report`."""
         return _PREFIX + json.dumps(self.report())
 
-
-def _table(ns_by_key, calls_by_key):
-    out = {}
-    for key, ns in sorted(ns_by_key.items(), key=lambda kv: -kv[1]):
-        calls = calls_by_key[key]
-        out[key] = {'s': round(ns * 1e-9, 4), 'calls': calls,
-                    'us_per_call': round(ns * 1e-3 / calls, 2) if calls else None}
-    return out
+    def _table(self, ns_by_key, calls_by_key):
+        out = {}
+        for key, ns in sorted(ns_by_key.items(), key=lambda kv: -kv[1]):
+            calls = calls_by_key[key]
+            out[key] = {'s': round(ns * 1e-9, 4), 'calls': calls,
+                        'us_per_call': round(ns * 1e-3 / calls, 2) if calls else None,
+                        'max_us': round(self._max[key] * 1e-3, 1),
+                        'long_calls': self._long[key]}
+        return out
 
 
 def account_from_env():

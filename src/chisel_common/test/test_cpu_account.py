@@ -33,6 +33,26 @@ def test_a_busy_callback_is_charged_its_cpu_and_a_sleeping_one_nothing():
     assert -0.002 < callbacks['executor thread, outside callbacks']['s'] < 0.005
 
 
+def test_the_longest_call_and_the_long_calls_are_kept_per_key():
+    from chisel_common.cpu_account import LONG_NS
+    account = CpuAccount()
+    work = account.wrap('work', _burn)
+    account.start()
+    t0 = time.process_time()
+    work(0.02)
+    longest = time.process_time() - t0
+    for _ in range(20):
+        work(LONG_NS * 0.2e-9)  # a fifth of the threshold: short
+    work(LONG_NS * 3e-9)
+    entry = account.report()['callbacks']['work']
+    assert entry['calls'] == 22
+    # The longest: the 20 ms call, read on the process clock around it.
+    assert abs(entry['max_us'] - longest * 1e6) < 2000, entry
+    assert entry['long_calls'] == 2, entry
+    other = account.report()['callbacks']['other threads']
+    assert other['max_us'] is None and other['long_calls'] is None
+
+
 def test_loop_steps_are_kept_apart_and_the_log_line_parses():
     account = CpuAccount()
     step = account.wrap('step', lambda: _burn(0.005), step=True)
