@@ -37,8 +37,9 @@ class _PackedMessageIndex(MessageIndex):
 
     One ``struct.pack`` of the (log time, offset) pairs: a chunk's index of 16
     entries in 2.5 us, against 5.2 us through a numpy array (300 entries: 18
-    against 44 us); the recorder closes about 200 chunks a second at 2 kHz,
-    each with an index per topic.
+    against 44 us); at 2 kHz the recorder closes about 80 chunks a second in
+    the loop, each with an index per topic (docs/results.md, "Where 2 kHz's
+    missed ticks come from").
     """
 
     def write(self, stream):
