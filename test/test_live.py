@@ -114,7 +114,9 @@ def read_lines(proc, sink):
 def test_live_view_of_a_realtime_run(node_client, tmp_path):
     port = free_port()
     url = f'ws://127.0.0.1:{port}'
-    viewer = subprocess.Popen(node_client + [url, '5'], stdout=subprocess.PIPE, text=True)
+    # The viewer stays 4 s from its first wrench sample (the run samples for 6 s).
+    viewer = subprocess.Popen(node_client + [url, '4', topics.WRENCH], stdout=subprocess.PIPE,
+                              text=True)
     events = []
     reader = threading.Thread(target=read_lines, args=(viewer, events), daemon=True)
     reader.start()

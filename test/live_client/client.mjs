@@ -1,11 +1,13 @@
 // The Foxglove WebSocket client of test/test_live.py, on Foxglove's own client
 // library (@foxglove/ws-protocol, pinned in package.json / package-lock.json).
 //
-//   node client.mjs URL SECONDS            subscribe to every advertised channel
+//   node client.mjs URL SECONDS [TOPIC]    subscribe to every advertised channel
 //   node client.mjs URL SECONDS garbage    send bytes that are no protocol message
 //
 // It connects again every 0.1 s until the server is up (for at most 60 s), then
-// stays SECONDS.
+// stays SECONDS: from its first message on TOPIC when one is given (a graph that
+// starts sampling late, on a loaded machine, still gives it SECONDS of them),
+// otherwise from the connection.
 // Prints one JSON object a line on stdout: {"event": "open"}, "serverInfo",
 // "advertise" (id, topic, encoding, schemaName, schema, schemaEncoding),
 // "message" (channel id, topic, log time and receive time in ns as strings,
@@ -19,6 +21,7 @@ const { FoxgloveClient } = wsProtocol;  // a CommonJS module
 const SUBPROTOCOL = "foxglove.sdk.v1";
 
 const [url, secondsText, mode] = process.argv.slice(2);
+const fromTopic = mode === "garbage" ? undefined : mode;
 const seconds = Number(secondsText ?? "3");
 const out = (obj) => process.stdout.write(JSON.stringify(obj) + "\n");
 const nowNs = () =>
@@ -38,6 +41,12 @@ const giveUp = setTimeout(() => { out({ event: "error", message: "no server" });
 function opened(ws) {
   clearTimeout(giveUp);
   out({ event: "open" });
+}
+
+let leaving = false;
+function stay(ws) {
+  if (leaving) return;
+  leaving = true;
   setTimeout(() => { ws.close(); setTimeout(finish, 200); }, seconds * 1000);
 }
 
@@ -56,6 +65,7 @@ function connect() {
   };
   if (mode === "garbage") {
     ws.on("open", () => {
+      stay(ws);
       opened(ws);
       // Not JSON, then JSON that is no operation, then a binary frame of an unknown opcode.
       ws.send("this is not a foxglove message {");
@@ -67,7 +77,7 @@ function connect() {
   }
   const client = new FoxgloveClient({ ws });
   const topics = new Map();  // subscription id -> [channel id, topic]
-  client.on("open", () => opened(ws));
+  client.on("open", () => { opened(ws); if (fromTopic === undefined) stay(ws); });
   client.on("serverInfo", (info) =>
     out({ event: "serverInfo", name: info.name, capabilities: info.capabilities }));
   client.on("advertise", (channels) => {
@@ -80,6 +90,7 @@ function connect() {
   });
   client.on("message", ({ subscriptionId, timestamp, data }) => {
     const [channel, topic] = topics.get(subscriptionId) ?? [null, null];
+    if (topic === fromTopic) stay(ws);
     out({ event: "message", channel, topic, log_time_ns: timestamp.toString(),
           receive_ns: nowNs(),
           data: Buffer.from(data.buffer, data.byteOffset, data.byteLength).toString("base64") });
