@@ -57,8 +57,8 @@ $(LIVE_CLIENT): test/live_client/package.json test/live_client/package-lock.json
 
 # The workspace tests two at a time (pytest-xdist, a test module per worker): one at a
 # time they waited on realtime runs and processes more than they computed (0.83 core
-# on average). Tests marked `serial` (they judge a realtime graph by what the test
-# process receives) then run alone. TEST_WORKERS=0 runs every test one at a time.
+# on average). Tests marked `serial` (they judge timing a test beside them would
+# disturb, conftest.py) then run alone. TEST_WORKERS=0 runs every test one at a time.
 # docs/results.md, "The test suite".
 TEST_WORKERS ?= $(shell [ "$$(nproc)" -ge 2 ] && echo 2 || echo 0)
 

@@ -35,9 +35,10 @@ EXECUTABLES = {
 
 def pytest_configure(config):
     config.addinivalue_line(
-        'markers', 'serial: the test judges a realtime graph by what the test process itself'
-        ' receives, so a test beside it (another worker) would starve that process, not the'
-        ' graph; make test runs them after the others, one at a time')
+        'markers', 'serial: the test judges timing that a test beside it (another worker)'
+        ' would disturb: a realtime graph by what the test process itself receives, or a'
+        ' process at normal priority (chisel play); make test runs them after the others,'
+        ' one at a time')
 
 
 @pytest.fixture(scope='session', autouse=True)

@@ -80,6 +80,9 @@ def expected_messages(bag, topic):
     return [m.data for m in read_messages(bag, topics=[topic])]
 
 
+# The player runs at normal priority: a test beside it (another worker) slowed a 2x
+# playback of 0.75 s to 1.28 s in a fresh clone (conftest.py).
+@pytest.mark.serial
 @pytest.mark.parametrize('rate', [1.0, 2.0])
 def test_play_publishes_every_message_with_its_timing(dds_env, sim_bag, rate):
     from sensor_msgs.msg import JointState
