@@ -81,11 +81,8 @@ class CpuAccount:
         out = self._table(self._ns, self._calls)
         loop = self._table(self._step_ns, self._step_calls)
         inside = sum(self._ns.values())
-        out['executor thread, outside callbacks'] = {
-            's': round((thread - t0 - inside) * 1e-9, 4), 'calls': 0, 'us_per_call': None,
-            'max_us': None, 'long_calls': None}
-        out['other threads'] = {'s': round(((proc - p0) - (thread - t0)) * 1e-9, 4), 'calls': 0,
-                                'us_per_call': None, 'max_us': None, 'long_calls': None}
+        out['executor thread, outside callbacks'] = _untimed(thread - t0 - inside)
+        out['other threads'] = _untimed((proc - p0) - (thread - t0))
         return {'wall_s': round((wall - w0) * 1e-9, 3), 'process_s': round((proc - p0) * 1e-9, 4),
                 'callbacks': out, 'loop': loop}
 
@@ -102,6 +99,12 @@ class CpuAccount:
                         'max_us': round(self._max[key] * 1e-3, 1),
                         'long_calls': self._long[key]}
         return out
+
+
+def _untimed(ns):
+    """Return the report entry of ``ns`` of CPU time for which no call was timed."""
+    return {'s': round(ns * 1e-9, 4), 'calls': 0, 'us_per_call': None, 'max_us': None,
+            'long_calls': None}
 
 
 def account_from_env():

@@ -395,13 +395,14 @@ def run_nodes(node_factories, args=None, name='node', realtime=True, before_spin
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
             fatal = [n.fatal for n in nodes if getattr(n, 'fatal', None)]
-            _destroy_within(nodes, name, 2 if fatal else code, fatal)
+            if fatal:
+                code = 2
+            _destroy_within(nodes, name, code, fatal)
         faulthandler.cancel_dump_traceback_later()
         if fatal:
             # A node found at run time that it cannot go on: its one-line
             # reason is the last thing the process prints.
             print('\n'.join(fatal), file=sys.stderr, flush=True)
-            code = 2
         for s, handler in previous.items():
             signal.signal(s, handler)
     return code
