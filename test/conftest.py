@@ -36,9 +36,10 @@ EXECUTABLES = {
 def pytest_configure(config):
     config.addinivalue_line(
         'markers', 'serial: the test judges timing that a test beside it (another worker)'
-        ' would disturb: a realtime graph by what the test process itself receives, or a'
-        ' process at normal priority (chisel play); make test runs them after the others,'
-        ' one at a time')
+        ' would disturb: a realtime graph by what the test process itself receives, a'
+        ' process at normal priority (chisel play), or a one-process-per-node graph\'s'
+        ' delivery, which another realtime graph at the same priority would share the'
+        ' cores with; make test runs them after the others, one at a time')
 
 
 @pytest.fixture(scope='session', autouse=True)

@@ -16,6 +16,8 @@ and then no more samples are lost than it had late ticks. No timing is asserted.
 
 import threading
 
+import pytest
+
 from conftest import SCENARIO, spin_until
 
 from chisel_bringup.floor import parse_floor_reports
@@ -54,6 +56,10 @@ def _settled(node, want=None):
     return _endpoints(node)
 
 
+# Its delivery share (99 %) is a one-process-per-node graph's at SCHED_FIFO: another
+# realtime graph beside it (another worker) shares the same priority and the two cores
+# (a fresh clone: 5822 commands of 6000 with 2 late ticks). Run alone (conftest.py).
+@pytest.mark.serial
 def test_processes_floor_has_one_process_per_node_and_the_graphs_endpoints(
         tmp_path, processes, test_node):
     overrides = {'timing_mode': 'realtime'}
