@@ -12,8 +12,9 @@ In a process with a control loop (:func:`chisel_common.process.run_nodes`:
 its own process, or composed in the graph's container; the loop comes with
 the node's ``process_context``) the subscription callbacks only queue ``(topic, bytes,
 time)``; the MCAP work is the process's idle work, done on the executor's
-thread between control cycles and stopped before the next deadline, in 16 KiB
-chunks (a chunk closes in about 0.2 ms), into memory. Every second a small
+thread between control cycles and stopped before the next deadline, in 32 KiB
+chunks, into memory; a chunk is closed in two halves with its compression on
+another thread between them (the loop's share about 0.1 ms). Every second a small
 thread writes what was built to the file and fsyncs it (file I/O releases the
 GIL, so the control loop never waits for the disk). Built without a loop
 (a test), it writes in the callback. docs/graph.md, "Where the recorder runs".
@@ -44,20 +45,28 @@ from chisel_common.qos import lockstep_qos, realtime_qos, status_qos
 from .metadata import DEFAULT_CHUNK_SIZE
 from .writer import BagWriter
 
-#: A recorder writing as idle work closes its chunks itself, when the control
-#: loop's next deadline leaves time: at IDLE_CHUNK_SIZE (closing a 16 KiB chunk
-#: takes ~0.2 ms, a 64 KiB one ~0.5 ms, the 4 MiB writer limit 25-50 ms),
-#: or at IDLE_CHUNK_FORCE whatever the deadline (a loop that never idles: at
-#: 2 kHz with five axes the container's loop rarely has CLOSE_CHUNK_NS to
-#: spare; forced at 128 KiB, its longest idle writes took 1.7-4.4 ms and the
-#: drive missed 87-242 of 16 000 ticks in 8 s, at 32 KiB 45-106;
-#: docs/results.md, "Forced chunk closes at 2 kHz").
-IDLE_CHUNK_SIZE = 16 * 1024
-IDLE_CHUNK_FORCE = 32 * 1024
+#: A recorder writing as idle work closes its chunks itself, in two halves
+#: (``BagWriter.begin_chunk_close``, then ``finish_chunk_close`` once another
+#: thread compressed the chunk; chisel_bag.chunk_close), each when the control
+#: loop's next deadline leaves time for it: at IDLE_CHUNK_SIZE, or at
+#: IDLE_CHUNK_FORCE whatever the deadline (a loop that never idles). Closed in
+#: one call, a 32 KiB chunk took the loop 144-236 us (360 us in the 2 kHz graph)
+#: and the 2 kHz container rarely had that to spare: nearly every close was
+#: forced into the next cycle (docs/results.md, "Where 2 kHz's missed ticks come
+#: from"). The halves take 24-32 and 64-79 us of the loop's thread, so chunks
+#: are 32 KiB (fewer closes than 16 KiB, the same loop time each). Without the
+#: halves (an mcap without the attributes they need) a close is one call and
+#: needs CLOSE_CHUNK_NS.
+IDLE_CHUNK_SIZE = 32 * 1024
+IDLE_CHUNK_FORCE = 64 * 1024
 IDLE_CHUNK_LIMIT = 4 * 1024 * 1024
-#: Idle time [ns] needed to close a chunk, and to write one message.
+#: Idle time [ns] needed to close a chunk in one call, and to write one message.
 CLOSE_CHUNK_NS = 300_000
 WRITE_NS = 30_000
+#: Idle time [ns] needed for each half of a chunk close: about twice the medians
+#: above (docs/results.md, "The chunk close in two halves").
+BEGIN_CHUNK_NS = 60_000
+FINISH_CHUNK_NS = 150_000
 #: Lock-step: queued messages are written in batches (``BagWriter.write_many``,
 #: the same bytes as one ``write`` each) of at least BATCH_MIN: below it the
 #: batch's fixed cost makes one ``write`` per message faster (per message,
@@ -182,6 +191,8 @@ class RecorderNode(GraphNode):
         self._loop = context.loop
         self._last_flush = time.monotonic()
         self._sync_request = threading.Event()
+        #: A flush is due once the chunk begun for it is written (two halves).
+        self._sync_due = False
         self._closing = False
         self._syncer = None
         if self._loop is not None:
@@ -244,16 +255,27 @@ class RecorderNode(GraphNode):
             self._write(topic, data, t_ns)
             if data is not None:
                 self._chunk_bytes += len(data)
-        if (due or self._chunk_bytes >= IDLE_CHUNK_SIZE) and clock() < until_ns - CLOSE_CHUNK_NS \
-                or self._chunk_bytes >= IDLE_CHUNK_FORCE:
-            self._chunk_bytes = 0
-            try:
-                self.writer.flush(sync=False)
-            except (OSError, ValueError) as exc:
-                self._report(exc)
-            if due:
-                self._last_flush = time.monotonic()
-                self._sync_request.set()
+        forced = self._chunk_bytes >= IDLE_CHUNK_FORCE
+        writer = self.writer
+        try:
+            if writer.chunk_close_pending:
+                # Compressed on the other thread meanwhile: written when there is time.
+                if (forced or clock() < until_ns - FINISH_CHUNK_NS) \
+                        and writer.finish_chunk_close(wait=forced) and self._sync_due:
+                    self._sync_due = False
+                    self._sync_request.set()
+            elif (due or self._chunk_bytes >= IDLE_CHUNK_SIZE) and clock() < until_ns - (
+                    BEGIN_CHUNK_NS if writer.closes_in_halves else CLOSE_CHUNK_NS) or forced:
+                self._chunk_bytes = 0
+                writer.begin_chunk_close()
+                if due:
+                    self._last_flush = time.monotonic()
+                    if writer.chunk_close_pending:
+                        self._sync_due = True
+                    else:
+                        self._sync_request.set()
+        except (OSError, ValueError) as exc:
+            self._report(exc)
         return bool(queue)
 
     def _sync_loop(self):

@@ -27,6 +27,7 @@ import numpy as np
 from mcap.data_stream import RecordBuilder
 from mcap.writer import CompressionType, IndexType, Writer
 
+from .chunk_close import available as _closes_in_halves, ChunkCloser
 from .definitions import message_definition, split_type_name, type_description_hash
 from .errors import BagError
 from .mcap_batch import add_messages, MessageAppender
@@ -195,7 +196,8 @@ class BagWriter:
         writes and fsyncs it, so that :meth:`write` and ``flush(sync=False)``
         never touch the disk: for a writer on a control loop's thread with
         :meth:`sync` on another (the recorder). ``flush_interval_s`` should
-        then be None.
+        then be None. Such a writer can also close a chunk in two halves,
+        its compression on another thread (:meth:`begin_chunk_close`).
 
     Raises
     ------
@@ -253,6 +255,10 @@ class BagWriter:
                 use_chunking=True, use_statistics=True, use_summary_offsets=True,
                 enable_crcs=True)
             _compact_chunk_index(self._writer)
+            # Before the appender caches the writer's chunk close (the closer wraps it).
+            self._closer = ChunkCloser(self._writer) \
+                if deferred_io and _closes_in_halves(self._writer) else None
+            self._closing_count = 0
             self._append = MessageAppender(self._writer).add
             self._writer.start(profile=MCAP_PROFILE, library=LIBRARY)
             if self.custom_data_of:
@@ -472,12 +478,65 @@ class BagWriter:
             if sync:
                 self._flush_locked(time.monotonic())
                 return
+            self._flush_unsynced()
+
+    @property
+    def closes_in_halves(self):
+        """bool: Whether :meth:`begin_chunk_close` leaves the compression to a thread."""
+        return self._closer is not None
+
+    @property
+    def chunk_close_pending(self):
+        """bool: Whether :meth:`begin_chunk_close` began a close not yet finished."""
+        return self._closer is not None and self._closer.pending
+
+    def begin_chunk_close(self):
+        """Begin closing the current chunk, its compression on another thread.
+
+        What ``flush(sync=False)`` does in one call, in two: this takes the
+        chunk (microseconds) and :meth:`finish_chunk_close` writes it once it
+        is compressed (:mod:`chisel_bag.chunk_close`; the same file). While a
+        close is pending nothing is begun; a writer without ``deferred_io``
+        (or on an mcap without the attributes) closes the chunk here, in one
+        call. Returns whether a close was begun (or made).
+
+        Raises
+        ------
+        BagError
+            If the file cannot be written.
+        """
+        with self._lock:
+            self._check_open()
+            if self._closer is None:
+                self._flush_unsynced()
+                return True
+            if not self._closer.begin():
+                return False
+            self._closing_count = self._message_count
+            return True
+
+    def finish_chunk_close(self, wait=False):
+        """Write the chunk :meth:`begin_chunk_close` began, if it is compressed.
+
+        With ``wait``, wait for its compression. Returns whether no close is
+        pending now; the chunk's messages are then counted for :meth:`sync`.
+
+        Raises
+        ------
+        BagError
+            If the chunk cannot be compressed or written.
+        """
+        with self._lock:
+            self._check_open()
+            if self._closer is None or not self._closer.pending:
+                return True
             try:
-                self._writer.flush()
-            except OSError as error:
+                if not self._closer.finish(wait):
+                    return False
+            except Exception as error:  # noqa: BLE001 - a failed chunk: not finalized
                 raise self._fail(error) from error
-            self._last_flush = time.monotonic()
-            self._unsynced_count = self._message_count
+            self._unsynced_count = self._closing_count
+            return True
 
     def sync(self):
         """Fsync what :meth:`flush` wrote; safe to call from another thread.
@@ -537,6 +596,8 @@ class BagWriter:
                     raise BagError(f'cannot finalize bag {self._mcap_path} ({reason}); '
                                    'recover it with repair_bag') from error
             finally:
+                if self._closer is not None:
+                    self._stop_closer()
                 self._file.close()
             write_metadata_yaml(self._bag_dir, metadata)
 
@@ -546,6 +607,13 @@ class BagWriter:
     def __exit__(self, exc_type, exc, traceback):
         self.close()
         return False
+
+    def _stop_closer(self):
+        """End the closer's thread; a pending chunk is written unless a write failed."""
+        try:
+            self._closer.stop(write=self._failed is None)
+        except Exception:  # noqa: BLE001 - the file is closed unfinalized either way
+            pass
 
     def _check_open(self):
         if self._closed:
@@ -557,6 +625,15 @@ class BagWriter:
     def _fail(self, error):
         self._failed = error
         return BagError(f'cannot write bag {self._mcap_path}: {error}')
+
+    def _flush_unsynced(self):
+        """Close the chunk (after a pending one) and write it, without fsync."""
+        try:
+            self._writer.flush()
+        except OSError as error:
+            raise self._fail(error) from error
+        self._last_flush = time.monotonic()
+        self._unsynced_count = self._message_count
 
     def _flush_locked(self, now):
         try:

@@ -13,6 +13,7 @@ order and byte for byte, the independent ``rosbags`` reader returns.
 
 import contextlib
 from pathlib import Path
+import time
 
 from geometry_msgs.msg import WrenchStamped
 import pytest
@@ -122,5 +123,60 @@ def test_single_writes_give_the_same_messages(tmp_path, monkeypatch, mode):
             monkeypatch.setattr(node, '_last_flush', 0.0)  # due: written without a batch
         assert not node._idle_write(2**62) and node.writer.message_count == 100
         assert batches == []
+    with Reader(Path(bag)) as reader:
+        assert [bytes(d) for _, _, d in reader.messages()] == sent
+
+
+def test_chunks_close_in_two_halves_when_the_deadline_leaves_time(tmp_path):
+    # A realtime recorder begins a chunk's close in one idle call (the
+    # compression then runs on another thread) and writes it in a later one,
+    # each only when the deadline leaves that half's time, unless the chunk
+    # reached IDLE_CHUNK_FORCE; every message is in the bag rosbags reads.
+    bag = tmp_path / 'halves'
+    far = 2**62
+    with _recorder(bag, 'realtime', topics.WRENCH) as node:
+        writer, wrench = node.writer, node._callback(topics.WRENCH)
+        assert writer.closes_in_halves
+        sent = []
+
+        def send(nbytes):
+            """Receive messages of ``nbytes`` in all; write them (one idle call)."""
+            total = 0
+            while total < nbytes:
+                sent.append(_wrench(len(sent)))
+                wrench(sent[-1])
+                total += len(sent[-1])
+            node._idle_write(far)
+
+        def soon(ns):
+            return time.time_ns() + ns
+
+        send(recorder_node.IDLE_CHUNK_SIZE - 500)
+        assert not writer.chunk_close_pending  # below the size
+        send(1000)
+        assert writer.chunk_close_pending  # begun at the size
+        give_up = time.monotonic() + 30.0
+        while not writer._closer.ready and time.monotonic() < give_up:
+            time.sleep(1e-3)
+        node._idle_write(soon(recorder_node.FINISH_CHUNK_NS // 2))
+        assert writer.chunk_close_pending  # compressed, but no time to write it
+        node._idle_write(far)
+        assert not writer.chunk_close_pending
+        # A begin waits for BEGIN_CHUNK_NS too.
+        send(100)
+        node._chunk_bytes = recorder_node.IDLE_CHUNK_SIZE
+        node._idle_write(soon(recorder_node.BEGIN_CHUNK_NS // 2))
+        assert not writer.chunk_close_pending
+        node._idle_write(far)
+        assert writer.chunk_close_pending
+        assert writer.finish_chunk_close(wait=True)
+        # Past IDLE_CHUNK_FORCE, both halves whatever the deadline.
+        send(100)
+        node._chunk_bytes = recorder_node.IDLE_CHUNK_FORCE
+        node._idle_write(0)
+        assert writer.chunk_close_pending
+        node._chunk_bytes = recorder_node.IDLE_CHUNK_FORCE
+        node._idle_write(0)
+        assert not writer.chunk_close_pending
     with Reader(Path(bag)) as reader:
         assert [bytes(d) for _, _, d in reader.messages()] == sent
