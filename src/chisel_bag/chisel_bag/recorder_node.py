@@ -42,6 +42,7 @@ from chisel_common.node_params import ParameterHandler, StartupError
 from chisel_common.params import ParamSpec, graph_parameters
 from chisel_common.qos import lockstep_qos, realtime_qos, status_qos
 
+from .definitions import message_definition
 from .metadata import DEFAULT_CHUNK_SIZE
 from .writer import BagWriter
 
@@ -174,6 +175,11 @@ class RecorderNode(GraphNode):
                                     deferred_io=queued)
         except (ValueError, OSError) as exc:
             raise StartupError(f"recorder: parameter 'output_dir': {exc}") from None
+        # Each topic is added to the bag at its first message, in the loop; its
+        # message definition (parsed from the .msg files: 0.4-8 ms cold) is read
+        # here, before the graph starts sampling.
+        for topic in names:
+            message_definition(topics.TOPIC_TYPES[topic])
         qos = lockstep_qos() if self.mode == 'lockstep' else realtime_qos(depth=1000)
         self.counts = {t: 0 for t in names}
         #: The first write error (one line), or None; nothing is written after it.

@@ -180,3 +180,17 @@ def test_chunks_close_in_two_halves_when_the_deadline_leaves_time(tmp_path):
         assert not writer.chunk_close_pending
     with Reader(Path(bag)) as reader:
         assert [bytes(d) for _, _, d in reader.messages()] == sent
+
+
+def test_message_definitions_are_read_before_the_first_message(tmp_path):
+    # A topic's definition is parsed from the .msg files (0.4-8 ms cold), which
+    # at the first message would be late ticks; the recorder reads them when built.
+    from chisel_bag.definitions import message_definition
+    message_definition.cache_clear()
+    recorded = f'{topics.WRENCH},{topics.JOINT_STATES},{topics.DIAGNOSTICS}'
+    with _recorder(tmp_path / 'bag', 'realtime', recorded):
+        assert message_definition.cache_info().currsize == 3
+        misses = message_definition.cache_info().misses
+        for topic in recorded.split(','):
+            message_definition(topics.TOPIC_TYPES[topic])
+        assert message_definition.cache_info().misses == misses
