@@ -50,6 +50,18 @@ def test_signal_finalizes_the_bag(processes, tmp_path, sig):
     assert recorder.wait(10) == 0
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
     assert _decode_all(tmp_path / 'bag')[topics.WRENCH] > 500
+    # Its topic from another process is taken from the DDS reader every 10 ms
+    # (recorder_node.TAKE_PERIOD_S), not dispatched: no sample between the first
+    # and the last recorded is missing (the sensor stamps sample k at t0 + k ms),
+    # and each log time is the reception's, after the sample's stamp.
+    stamps, receptions = [], []
+    with AnyReader([tmp_path / 'bag'], default_typestore=STORE) as reader:
+        for conn, log_time, raw in reader.messages():
+            stamp = reader.deserialize(raw, conn.msgtype).header.stamp
+            stamps.append(stamp.sec * 10**9 + stamp.nanosec)
+            receptions.append(log_time)
+    assert {b - a for a, b in zip(stamps, stamps[1:])} == {1_000_000}
+    assert all(0 < r - s < 10**9 for s, r in zip(stamps, receptions))
     # Every channel carries the publisher's QoS and the RIHS01 type hash.
     from chisel_bag.definitions import type_description_hash
     from chisel_bag.info import bag_info

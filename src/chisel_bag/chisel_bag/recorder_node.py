@@ -28,6 +28,7 @@ docs/bags.md, "Write errors while recording".
 """
 
 import collections
+import operator
 import threading
 import time
 
@@ -84,7 +85,16 @@ BATCH_NS = 4_000
 #: Flush (close the chunk, write, fsync) at least this often [s].
 FLUSH_INTERVAL_S = 1.0
 
+#: Realtime, a topic from another process is taken from its DDS reader every
+#: TAKE_PERIOD_S (ProcessContext.polled_subscription; its history of 1000
+#: holds a second at 1 kHz), not one executor wake-up per message; the loop
+#: timer runs after the control timers of its wake-up (TAKE_ORDER).
+TAKE_PERIOD_S = 0.01
+TAKE_ORDER = 100
+
 __all__ = ['RecorderNode', 'main', 'qos_profile_dict']
+
+_reception_time = operator.itemgetter(2)
 
 RECORDER_PARAMETERS = graph_parameters(
     "The graph's control period [s]; the recorder does not use it (declared so that the"
@@ -206,12 +216,24 @@ class RecorderNode(GraphNode):
             self._syncer = threading.Thread(target=self._sync_loop, name='bag_sync',
                                             daemon=True)
             self._syncer.start()
+        #: (topic, PolledSubscription): taken every TAKE_PERIOD_S instead of one
+        #: executor wake-up per message (realtime, topics from other processes).
+        self._polled = []
         for topic in names:
             # /diagnostics publishers use the default QoS; keep-last 100 suffices.
             topic_qos = realtime_qos() if topic == topics.DIAGNOSTICS else \
                 status_qos() if topic == topics.DRIVE_STATUS else qos
-            context.subscribe(self, message_class(topics.TOPIC_TYPES[topic]), topic,
-                              self._callback(topic), topic_qos, raw=True)
+            msg_type = message_class(topics.TOPIC_TYPES[topic])
+            # The drive's status keeps one message: a callback each (two a run).
+            polled = context.polled_subscription(self, msg_type, topic, topic_qos) \
+                if self.mode == 'realtime' and topic != topics.DRIVE_STATUS else None
+            if polled is not None:
+                self._polled.append((topic, polled))
+            else:
+                context.subscribe(self, msg_type, topic, self._callback(topic), topic_qos,
+                                  raw=True)
+        if self._polled:
+            context.create_timer(self, TAKE_PERIOD_S, self._take, order=TAKE_ORDER)
         Diagnostics(self, self._health, context=context)
 
     def _callback(self, topic):
@@ -234,6 +256,27 @@ class RecorderNode(GraphNode):
             if self._stop_after:
                 self._check_stop()
         return on_message
+
+    def _take(self):
+        """Queue what the polled subscriptions hold, in reception order (a loop timer)."""
+        taken = []
+        for topic, polled in self._polled:
+            got = polled.take()
+            if got:
+                self.counts[topic] += len(got)
+                taken.extend((topic, data, t_ns) for data, t_ns in got)
+        if not taken:
+            return
+        if self.write_error is not None:
+            self.dropped += len(taken)
+        else:
+            taken.sort(key=_reception_time)
+            for topic, _, _ in taken:
+                if topic not in self._added:
+                    self._add_topic(topic)  # queued before its first message
+            self._queue.extend(taken)
+        if self._stop_after:
+            self._check_stop()
 
     def _idle_write(self, until_ns):
         """Write queued messages until ``until_ns`` (system clock); return if any remain.

@@ -10,6 +10,7 @@ the process gives it decides how they are made, and nothing else does.
 """
 
 import collections
+import time
 
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
@@ -20,7 +21,8 @@ from chisel_common.node_params import StartupError
 from chisel_common.params import NAMESPACE, ParameterError, ParamSpec
 from chisel_common.qos import GUARD_QOS
 
-__all__ = ['ProcessContext', 'GraphNode', 'ManagedGraphNode', 'AUTOSTART']
+__all__ = ['ProcessContext', 'PolledSubscription', 'GraphNode', 'ManagedGraphNode',
+           'AUTOSTART']
 
 #: The managed nodes' read-only ``autostart`` parameter (docs/design.md, "Managed nodes").
 AUTOSTART = ParamSpec(
@@ -118,6 +120,30 @@ class ProcessContext:
                                             raw=True)
         return node.create_subscription(msg_type, topic, counted, qos, raw=raw)
 
+    def polled_subscription(self, node, msg_type, topic, qos):
+        """Make a raw subscription the caller takes from on the loop; None where there is none.
+
+        In a process with a control loop, for a topic this process does not
+        serve intra-process: its DDS reader keeps up to ``qos``'s depth of
+        messages and :meth:`PolledSubscription.take` takes all of them in one
+        call, each with its reception time, so the executor does not wake for
+        each message (the recorder in a process of its own: one wake-up for
+        each of its seven topics' messages was most of its CPU, docs/graph.md,
+        "Where the recorder runs"). The endpoint on the DDS graph is the
+        node's, as a subscription's. ``None`` (subscribe with
+        :meth:`subscribe`): no loop, a topic served here, or an rclpy whose
+        node does not keep its subscriptions in the list this detaches from.
+        """
+        intra = self.intra_process
+        if self.loop is None or (intra is not None and intra.serves(node, topic)):
+            return None
+        if not isinstance(getattr(node, '_subscriptions', None), list):
+            return None
+        sub = node.create_subscription(msg_type, topic, _never_called, qos, raw=True)
+        polled = PolledSubscription(node, sub)
+        self._owned[node].append(polled.destroy)
+        return polled
+
     def create_timer(self, node, period_s, callback, order=0):
         """Create a periodic callback: on the process's control loop, else an rcl timer.
 
@@ -143,6 +169,51 @@ class ProcessContext:
         """
         for undo in self._owned.pop(node, ()):
             undo()
+
+
+def _never_called(msg):
+    """Raise: the callback of a polled subscription, which the executor does not know."""
+    raise RuntimeError('a polled subscription was dispatched by the executor')
+
+
+class PolledSubscription:
+    """A raw subscription taken from on the loop's thread, not dispatched by the executor.
+
+    Made by :meth:`ProcessContext.polled_subscription`: an rclpy subscription
+    taken out of its node's list (the one the executors read: rclpy 7's
+    ``Node._subscriptions``) as soon as it is made, before the process's
+    executor spins, together with its QoS event handlers. :meth:`destroy` (at
+    ``ProcessContext.release``) destroys it.
+    """
+
+    def __init__(self, node, subscription):
+        self.topic_name = subscription.topic_name
+        self._sub = subscription
+        node._subscriptions.remove(subscription)
+        for handler in subscription.event_handlers:
+            node.remove_waitable(handler)
+
+    def take(self):
+        """Take every message waiting: a list of ``(bytes, reception time [ns])``.
+
+        The reception time is the middleware's (``received_timestamp``, on the
+        system clock), or the system clock's now where the middleware gives none.
+        """
+        got = []
+        handle, msg_type = self._sub.handle, self._sub.msg_type
+        with handle:
+            taken = handle.take_message(msg_type, True)
+            while taken is not None:
+                data, info = taken
+                got.append((data, info.get('received_timestamp') or time.time_ns()))
+                taken = handle.take_message(msg_type, True)
+        return got
+
+    def destroy(self):
+        """Destroy the subscription (idempotent)."""
+        sub, self._sub = self._sub, None
+        if sub is not None:
+            sub.destroy()
 
 
 class _RclTimer:

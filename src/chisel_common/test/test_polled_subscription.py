@@ -1,0 +1,85 @@
+"""chisel_common.context.PolledSubscription: messages taken on the loop, not dispatched.
+
+Real rclpy over real DDS: a publisher in one context, a node with a polled
+subscription in another, both spun by rclpy's EventsExecutor (the processes'
+executor). The subscription must be on the DDS graph as the node's, the
+executor must never dispatch it (its callback raises), and one ``take`` must
+return every message published, in order, each with a reception time between
+its send and the take.
+"""
+
+import contextlib
+import time
+
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+
+from chisel_common import topics
+from chisel_common.context import ProcessContext
+from chisel_common.loop import ControlLoop
+from chisel_common.qos import realtime_qos
+
+
+@contextlib.contextmanager
+def _spun_node(name):
+    """A node ``/chisel/<name>`` in its own context with an EventsExecutor (spun by hand)."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node(name, namespace='/chisel', context=context)
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        yield node, executor
+        executor.remove_node(node)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def _spin(executors, seconds, until=lambda: False):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not until():
+        for executor in executors:
+            executor.spin_once(timeout_sec=0.01)
+
+
+def test_a_polled_subscription_is_the_nodes_endpoint_and_is_taken_not_dispatched():
+    with _spun_node('recorder') as (node, rx), _spun_node('drive_sim') as (sender, tx):
+        process = ProcessContext(loop=ControlLoop())
+        # Built after the node was added to its executor, as a node's
+        # subscriptions are (the executor reads the node's list on each update).
+        polled = process.polled_subscription(node, JointState, topics.JOINT_STATES,
+                                             realtime_qos(depth=1000))
+        assert polled is not None and polled.topic_name == topics.JOINT_STATES
+        pub = sender.create_publisher(JointState, topics.JOINT_STATES, realtime_qos())
+        _spin((rx, tx), 20.0, lambda: pub.get_subscription_count() == 1)
+        assert pub.get_subscription_count() == 1
+        infos = node.get_subscriptions_info_by_topic(topics.JOINT_STATES)
+        assert [(i.node_name, i.node_namespace) for i in infos] == [('recorder', '/chisel')]
+
+        sent, sent_ns = [], []
+        for k in range(50):
+            # Published serialized (CDR's padding bytes are not defined twice alike).
+            sent.append(serialize_message(JointState(name=['x', 'y', 'z'],
+                                                     position=[0.001 * k] * 3)))
+            sent_ns.append(time.time_ns())
+            pub.publish(sent[-1])
+        # The executor spins meanwhile: it must not dispatch the subscription
+        # (its callback raises), so the reader keeps every message.
+        _spin((rx, tx), 1.0)
+        before_take = time.time_ns()
+        got = polled.take()
+        assert [d for d, _ in got] == sent
+        assert all(s <= t <= before_take for s, (_, t) in zip(sent_ns, got))
+        assert polled.take() == []
+        process.release(node)  # destroys it: its endpoint leaves the graph
+        _spin((rx, tx), 20.0, lambda: pub.get_subscription_count() == 0)
+        assert pub.get_subscription_count() == 0
+
+
+def test_no_polled_subscription_without_a_loop():
+    with _spun_node('recorder') as (node, _):
+        assert ProcessContext().polled_subscription(
+            node, JointState, topics.JOINT_STATES, realtime_qos()) is None
