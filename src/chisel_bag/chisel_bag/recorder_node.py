@@ -429,6 +429,11 @@ class RecorderNode(GraphNode):
         self._closing = True
         if self._syncer is not None:
             self._syncer.join()
+        if self._polled:
+            try:
+                self._take()  # what came in since the loop's last take
+            except Exception:  # noqa: BLE001 - rclpy's RCLError: the context shut down first
+                pass
         self._drain()
         try:
             self.writer.close()

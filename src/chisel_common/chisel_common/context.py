@@ -183,7 +183,8 @@ class PolledSubscription:
     taken out of its node's list (the one the executors read: rclpy 7's
     ``Node._subscriptions``) as soon as it is made, before the process's
     executor spins, together with its QoS event handlers. :meth:`destroy` (at
-    ``ProcessContext.release``) destroys it.
+    ``ProcessContext.release``, which ``GraphNode.destroy_node`` calls before
+    rclpy destroys the node) destroys it.
     """
 
     def __init__(self, node, subscription):
@@ -198,8 +199,11 @@ class PolledSubscription:
 
         The reception time is the middleware's (``received_timestamp``, on the
         system clock), or the system clock's now where the middleware gives none.
+        Once destroyed, nothing.
         """
         got = []
+        if self._sub is None:
+            return got  # destroyed
         handle, msg_type = self._sub.handle, self._sub.msg_type
         with handle:
             taken = handle.take_message(msg_type, True)
@@ -208,6 +212,11 @@ class PolledSubscription:
                 got.append((data, info.get('received_timestamp') or time.time_ns()))
                 taken = handle.take_message(msg_type, True)
         return got
+
+    @property
+    def destroyed(self):
+        """bool: Whether :meth:`destroy` ran."""
+        return self._sub is None
 
     def destroy(self):
         """Destroy the subscription (idempotent)."""
@@ -270,6 +279,17 @@ class GraphNode(Node):
         self.process_context = (process_context if process_context is not None
                                 else ProcessContext())
         self.log = NodeLog(self.get_logger())
+
+    def destroy_node(self):
+        """Release what the process context made for the node, then destroy it.
+
+        A :class:`PolledSubscription` is not in rclpy's list of the node's
+        subscriptions, so ``Node.destroy_node`` does not destroy it first;
+        left to the garbage collector it was finalized after its node and
+        context (heap corruption at the end of a container process).
+        """
+        self.process_context.release(self)
+        super().destroy_node()
 
 
 class ManagedGraphNode(GraphNode, LifecycleNode):

@@ -17,7 +17,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from chisel_common import topics
-from chisel_common.context import ProcessContext
+from chisel_common.context import GraphNode, ProcessContext
 from chisel_common.loop import ControlLoop
 from chisel_common.qos import realtime_qos
 
@@ -77,9 +77,27 @@ def test_a_polled_subscription_is_the_nodes_endpoint_and_is_taken_not_dispatched
         process.release(node)  # destroys it: its endpoint leaves the graph
         _spin((rx, tx), 20.0, lambda: pub.get_subscription_count() == 0)
         assert pub.get_subscription_count() == 0
+        assert polled.take() == []  # destroyed: nothing, no error
 
 
 def test_no_polled_subscription_without_a_loop():
     with _spun_node('recorder') as (node, _):
         assert ProcessContext().polled_subscription(
             node, JointState, topics.JOINT_STATES, realtime_qos()) is None
+
+
+def test_a_polled_subscription_is_destroyed_with_its_node():
+    # Not in rclpy's list of the node's subscriptions: GraphNode.destroy_node
+    # destroys it (ProcessContext.release) before rclpy destroys the node.
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        process = ProcessContext(loop=ControlLoop())
+        node = GraphNode('recorder', process, context=context)
+        polled = process.polled_subscription(node, JointState, topics.JOINT_STATES,
+                                             realtime_qos())
+        assert not polled.destroyed
+        node.destroy_node()
+        assert polled.destroyed and polled.take() == []
+    finally:
+        rclpy.try_shutdown(context=context)
