@@ -182,17 +182,16 @@ class PolledSubscription:
     Made by :meth:`ProcessContext.polled_subscription`: an rclpy subscription
     taken out of its node's list (the one the executors read: rclpy 7's
     ``Node._subscriptions``) as soon as it is made, before the process's
-    executor spins, together with its QoS event handlers. :meth:`destroy` (at
+    executor spins (its QoS event handlers stay). :meth:`destroy` (at
     ``ProcessContext.release``, which ``GraphNode.destroy_node`` calls before
     rclpy destroys the node) destroys it.
     """
 
     def __init__(self, node, subscription):
         self.topic_name = subscription.topic_name
+        self._node = node
         self._sub = subscription
         node._subscriptions.remove(subscription)
-        for handler in subscription.event_handlers:
-            node.remove_waitable(handler)
 
     def take(self):
         """Take every message waiting: a list of ``(bytes, reception time [ns])``.
@@ -222,6 +221,11 @@ class PolledSubscription:
         """Destroy the subscription (idempotent)."""
         sub, self._sub = self._sub, None
         if sub is not None:
+            # Its QoS event handlers (incompatible QoS, type) stay the node's
+            # waitables while it lives, so their warnings are logged as for any.
+            for handler in sub.event_handlers:
+                if handler in self._node.waitables:
+                    self._node.remove_waitable(handler)
             sub.destroy()
 
 

@@ -96,8 +96,13 @@ def test_a_polled_subscription_is_destroyed_with_its_node():
         node = GraphNode('recorder', process, context=context)
         polled = process.polled_subscription(node, JointState, topics.JOINT_STATES,
                                              realtime_qos())
+        # Its QoS event handlers stay the node's (their warnings are logged) ...
+        handlers = list(polled._sub.event_handlers)
+        assert handlers and all(h in list(node.waitables) for h in handlers)
         assert not polled.destroyed
         node.destroy_node()
         assert polled.destroyed and polled.take() == []
+        # ... until it is destroyed.
+        assert not any(h in list(node.waitables) for h in handlers)
     finally:
         rclpy.try_shutdown(context=context)
