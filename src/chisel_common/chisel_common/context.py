@@ -139,10 +139,14 @@ class ProcessContext:
             return None
         if not isinstance(getattr(node, '_subscriptions', None), list):
             return None
-        sub = node.create_subscription(msg_type, topic, _never_called, qos, raw=True)
-        polled = PolledSubscription(node, sub)
-        self._owned[node].append(polled.destroy)
-        return polled
+        made = []
+
+        def dispatched(msg):
+            made[0].dispatched += 1  # never, once detached (counted, not raised: a test's)
+        sub = node.create_subscription(msg_type, topic, dispatched, qos, raw=True)
+        made.append(PolledSubscription(node, sub))
+        self._owned[node].append(made[0].destroy)
+        return made[0]
 
     def create_timer(self, node, period_s, callback, order=0):
         """Create a periodic callback: on the process's control loop, else an rcl timer.
@@ -171,11 +175,6 @@ class ProcessContext:
             undo()
 
 
-def _never_called(msg):
-    """Raise: the callback of a polled subscription, which the executor does not know."""
-    raise RuntimeError('a polled subscription was dispatched by the executor')
-
-
 class PolledSubscription:
     """A raw subscription taken from on the loop's thread, not dispatched by the executor.
 
@@ -185,10 +184,17 @@ class PolledSubscription:
     executor spins (its QoS event handlers stay). :meth:`destroy` (at
     ``ProcessContext.release``, which ``GraphNode.destroy_node`` calls before
     rclpy destroys the node) destroys it.
+
+    Attributes
+    ----------
+    topic_name : str
+    dispatched : int
+        Messages the executor dispatched to it nonetheless (not taken; 0).
     """
 
     def __init__(self, node, subscription):
         self.topic_name = subscription.topic_name
+        self.dispatched = 0
         self._node = node
         self._sub = subscription
         node._subscriptions.remove(subscription)
@@ -288,9 +294,10 @@ class GraphNode(Node):
         """Release what the process context made for the node, then destroy it.
 
         A :class:`PolledSubscription` is not in rclpy's list of the node's
-        subscriptions, so ``Node.destroy_node`` does not destroy it first;
-        left to the garbage collector it was finalized after its node and
-        context (heap corruption at the end of a container process).
+        subscriptions, so ``Node.destroy_node`` does not destroy it first; left
+        to the garbage collector it could be finalized after its node and
+        context (the likely cause of one heap corruption at the end of a
+        container process, docs/results.md, "The test suite").
         """
         self.process_context.release(self)
         super().destroy_node()

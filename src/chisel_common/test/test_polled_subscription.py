@@ -3,7 +3,7 @@
 Real rclpy over real DDS: a publisher in one context, a node with a polled
 subscription in another, both spun by rclpy's EventsExecutor (the processes'
 executor). The subscription must be on the DDS graph as the node's, the
-executor must never dispatch it (its callback raises), and one ``take`` must
+executor must never dispatch it (``dispatched`` stays 0), and one ``take`` must
 return every message published, in order, each with a reception time between
 its send and the take.
 """
@@ -66,9 +66,10 @@ def test_a_polled_subscription_is_the_nodes_endpoint_and_is_taken_not_dispatched
                                                      position=[0.001 * k] * 3)))
             sent_ns.append(time.time_ns())
             pub.publish(sent[-1])
-        # The executor spins meanwhile: it must not dispatch the subscription
-        # (its callback raises), so the reader keeps every message.
+        # The executor spins meanwhile: it must not dispatch the subscription,
+        # so the reader keeps every message.
         _spin((rx, tx), 1.0)
+        assert polled.dispatched == 0
         before_take = time.time_ns()
         got = polled.take()
         assert [d for d, _ in got] == sent
