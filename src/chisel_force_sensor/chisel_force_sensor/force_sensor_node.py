@@ -50,9 +50,13 @@ from .netft_sampling import NetFTSampling
 from .parameters import FORCE_SENSOR_PARAMETERS, make_netft_client, make_sensor_model
 from .recorded import read_bag_wrenches
 from .operator import ScriptedOperator, load_operator
-from .scenario import ScenarioError
+from .scenario import BLOCK_SIZE, ScenarioError
 
 __all__ = ['ForceSensorNode', 'RealtimeSampling', 'LockstepSampling', 'DRIVERS', 'main']
+
+#: Realtime: the scenario's blocks are evaluated before sampling up to this many
+#: samples (1024 blocks, 50 MB: 17 min at 1 kHz); past it, at each block's first sample.
+PREFETCH_MAX_SAMPLES = 1024 * BLOCK_SIZE
 
 NODE_PARAMETERS = FORCE_SENSOR_PARAMETERS + (
     ParamSpec('start_barrier', 'none',
@@ -114,6 +118,11 @@ class ForceSensorNode(GraphNode):
                 if not p['bag_path']:
                     raise ValueError("parameter 'bag_path': must be set for source: bag")
                 self.source = _BagSource(read_bag_wrenches(p['bag_path'], p['bag_topic']))
+            if p['source'] == 'scenario' and self.mode == 'realtime':
+                # Every block of the run (and one past its end) evaluated now, not
+                # in a control period at its first sample (Scenario.prefetch).
+                self.source.prefetch(self.dt_s, min(
+                    self.source.num_samples(self.dt_s) + BLOCK_SIZE, PREFETCH_MAX_SAMPLES))
             # What the sensor reads of each sample (docs/design.md, "The force
             # sensor model"); with the inertial force on, samples follow the drive.
             self.sensor = make_sensor_model(p)

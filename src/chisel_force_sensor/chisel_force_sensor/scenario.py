@@ -326,6 +326,7 @@ class Scenario:
                for c in CHANNELS]
         self._noise_std = np.array(std) if any(std) else None
         self._cache = OrderedDict()
+        self._kept = {}  # (dt_s, block) -> values, from prefetch(): never evicted
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -500,6 +501,9 @@ class Scenario:
         dt_s = _check_dt(dt_s)
         block, row = divmod(k, BLOCK_SIZE)
         key = (dt_s, block)
+        values = self._kept.get(key)
+        if values is not None:
+            return values[row].copy()
         values = self._cache.get(key)
         if values is None:
             values = self._evaluate_block(block, dt_s)
@@ -509,6 +513,29 @@ class Scenario:
         else:
             self._cache.move_to_end(key)
         return values[row].copy()
+
+    def prefetch(self, dt_s, n):
+        """Evaluate the blocks of samples ``0 .. n - 1`` now and keep them.
+
+        For a node that samples in realtime: :meth:`sample` evaluates a block
+        at its first sample, one call of about 0.5 ms every ``BLOCK_SIZE``
+        samples inside a control period (at 2 kHz, 1-3 late ticks each time:
+        docs/results.md, "When the late ticks come"). Kept blocks take
+        ``BLOCK_SIZE * 48`` bytes each (49 KB); the values are the same
+        (:meth:`sample` reads them from the same ``_evaluate_block``).
+
+        Parameters
+        ----------
+        dt_s : float
+            Sample period [s], > 0.
+        n : int
+            Samples to cover, >= 0.
+        """
+        dt_s = _check_dt(dt_s)
+        for block in range(-(-int(n) // BLOCK_SIZE)):
+            key = (dt_s, block)
+            if key not in self._kept:
+                self._kept[key] = self._evaluate_block(block, dt_s)
 
     def samples(self, dt_s):
         """Return the whole run, samples ``0 .. num_samples(dt_s) - 1``.

@@ -115,3 +115,24 @@ def test_inertial_force_follows_the_drive_and_zeroing_at_rest(graph):
         _spin_until(executor, lambda: len(received) > k)
     answer = _zero(executor, client)
     assert not answer.success and 'moves' in answer.message
+
+
+@pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
+def test_a_realtime_sensor_evaluates_its_scenario_before_it_samples(mode, monkeypatch):
+    # Realtime: every block of the run and one past it, evaluated at start
+    # (Scenario.prefetch), so that none is evaluated in a control period.
+    from chisel_force_sensor.force_sensor_node import ForceSensorNode
+    from chisel_force_sensor.scenario import BLOCK_SIZE
+    asked = []
+    prefetch = Scenario.prefetch
+    monkeypatch.setattr(Scenario, 'prefetch',
+                        lambda self, dt, n: asked.append((dt, n)) or prefetch(self, dt, n))
+    rclpy.init(args=['--ros-args', '-p', f'timing_mode:={mode}', '-p', 'axes:=3',
+                     '-p', f'scenario_file:={SCENARIO}'])
+    try:
+        sensor = ForceSensorNode()
+        n = sensor.num_samples
+        sensor.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert asked == ([(DT, n + BLOCK_SIZE)] if mode == 'realtime' else [])

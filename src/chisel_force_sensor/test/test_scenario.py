@@ -178,6 +178,25 @@ def test_sample_equals_samples_bit_for_bit_in_any_order():
     assert np.array_equal(s.sample(7, dt), all_samples[7])
 
 
+def test_prefetched_blocks_are_the_same_samples_and_are_not_evaluated_again(monkeypatch):
+    # A realtime sensor evaluates the run's blocks before it samples; sampling
+    # then evaluates nothing inside the covered range, and returns the values
+    # samples() returns, bit for bit (and after the range, as before).
+    dt = 0.001
+    want = rich_scenario().samples(dt)
+    s = rich_scenario()
+    s.prefetch(dt, 2 * BLOCK_SIZE)
+    evaluated = []
+    evaluate = s._evaluate_block
+    monkeypatch.setattr(s, '_evaluate_block', lambda b, d: evaluated.append(b) or evaluate(b, d))
+    got = np.array([s.sample(k, dt) for k in range(len(want))])
+    assert np.array_equal(got, want)
+    assert evaluated == [2]  # the block past the prefetched two, at its first sample
+    row = s.sample(5, dt)  # a copy, as ever
+    row[:] = 1e9
+    assert np.array_equal(s.sample(5, dt), want[5])
+
+
 def test_noise_is_deterministic_and_seeded():
     dt = 0.001
     a = rich_scenario(seed=11).samples(dt)
