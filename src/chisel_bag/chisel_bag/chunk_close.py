@@ -25,16 +25,13 @@ chunk is pending at a time. It works on mcap 1.6's private attributes;
 closes its chunks itself, in one call).
 """
 
-from itertools import chain
 import os
 import queue
-import struct
 import threading
 import zlib
 
 import lz4.frame
 import zstandard
-from mcap.opcode import Opcode
 from mcap.records import Chunk, ChunkIndex
 from mcap.writer import CompressionType, IndexType
 
@@ -45,9 +42,6 @@ _ATTRIBUTES = ('_Writer__chunk_builder', '_Writer__statistics', '_Writer__stream
                '_Writer__record_builder', '_Writer__chunk_indices', '_Writer__index_types',
                '_Writer__compression', '_Writer__enable_crcs', '_Writer__flush',
                '_Writer__finalize_chunk')
-
-#: A message index record's opcode, length, channel id and entries' byte length.
-_INDEX_HEAD = struct.Struct('<BQHI')
 
 
 def available(writer):
@@ -207,17 +201,9 @@ class ChunkCloser:
         flush()
         indexes_start = stream.tell()
         if writer._Writer__index_types & IndexType.MESSAGE:
-            # The message index records, each packed as MessageIndex.write writes it.
-            parts, offset = [], indexes_start
             for channel_id, message_index in pending.indices.items():
-                n = len(message_index.records)
-                index.message_index_offsets[channel_id] = offset
-                parts.append(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 16 * n, channel_id,
-                                              16 * n))
-                parts.append(struct.pack(f'<{2 * n}Q',
-                                         *chain.from_iterable(message_index.records)))
-                offset += _INDEX_HEAD.size + 16 * n
-            records.write(b''.join(parts))
+                index.message_index_offsets[channel_id] = indexes_start + records.count
+                message_index.write(records)  # mcap_batch._PackedMessageIndex: one struct
         index.message_index_length = records.count
         flush()
         writer._Writer__chunk_indices.append(index)
