@@ -253,8 +253,9 @@ class RecorderNode(GraphNode):
                 queue.append((topic, data, now_ns()))
                 if inline:
                     self._drain()
-            if self._stop_after:
-                self._check_stop()
+            if self._stop_after and (self.mode != 'lockstep'
+                                     or counts[topic] >= self._stop_after):
+                self._check_stop()  # lock-step: only this topic's count moved
         return on_message
 
     def _take(self):

@@ -194,3 +194,25 @@ def test_message_definitions_are_read_before_the_first_message(tmp_path):
         for topic in recorded.split(','):
             message_definition(topics.TOPIC_TYPES[topic])
         assert message_definition.cache_info().misses == misses
+
+
+def test_lockstep_is_done_when_the_last_graph_topic_has_every_cycle(tmp_path):
+    n = 3
+    recorded = ','.join(topics.GRAPH_TOPICS + (topics.DIAGNOSTICS,))
+    with _recorder(tmp_path / 'bag', 'lockstep', recorded) as node:
+        node._stop_after = n
+        callbacks = {topic: node._callback(topic) for topic in recorded.split(',')}
+        wrench, joints = _wrench(1), _joints(1)
+
+        def send(topic, times):
+            for _ in range(times):
+                callbacks[topic](wrench if topic == topics.WRENCH else joints)
+        # Every graph topic but the last reaches n (one of them past it); the
+        # diagnostics past n too: not done.
+        for topic in topics.GRAPH_TOPICS[:-1]:
+            send(topic, n + (topic == topics.REFERENCE))
+        send(topics.DIAGNOSTICS, 2 * n)
+        send(topics.GRAPH_TOPICS[-1], n - 1)
+        assert not node.done
+        send(topics.GRAPH_TOPICS[-1], 1)
+        assert node.done

@@ -225,9 +225,16 @@ def clock_ns(node):
 
     Without sim time the ROS clock is the system clock, and ``time.time_ns``
     reads it about ten times faster than ``node.get_clock().now()`` (the
-    1 kHz paths read it several times a cycle).
+    1 kHz paths read it several times a cycle). With sim time (lock-step) the
+    clock's handle is read as ``Clock.now`` reads it, without the ``Time``
+    that ``now`` builds: 0.8 against 2.3 us a call (docs/results.md,
+    "Lock-step in one process"), a dozen calls a step.
     """
     if node.get_parameter('use_sim_time').value:
-        clock = node.get_clock()
-        return lambda: clock.now().nanoseconds
+        handle = node.get_clock().handle
+
+        def now_ns():
+            with handle:
+                return handle.get_now().nanoseconds
+        return now_ns
     return time.time_ns
