@@ -36,7 +36,11 @@ class IntraProcess:
     subscriber that guards its topic against intruders
     (:class:`~chisel_common.guards.PublisherGuard`) keeps a DDS reader that
     only counts the topic's publishers (best effort, depth 1; every message on
-    it is either this process's own copy or an intruder's, neither used).
+    it is either this process's own copy or an intruder's, neither used). The
+    publisher does not count those readers as DDS readers to send to: their
+    copy would cost a Fast DDS delivery in ``publish`` and an executor wake-up
+    for a callback that drops it (two a cycle, the command's and the
+    wrench's; docs/results.md, "Lock-step in one process").
     :class:`~chisel_common.graph_endpoints.GraphBarrier` counts the served
     subscribers that have no DDS reader as present.
 
@@ -52,6 +56,7 @@ class IntraProcess:
                                 if topics.PUBLISHER_NODE[t] in local)
         self._subscribers = {t: [] for t in self.topics}
         self._hidden = collections.Counter()
+        self._guards = collections.Counter()
         self._queue = collections.deque()
 
     def serves(self, node, topic):
@@ -63,12 +68,16 @@ class IntraProcess:
         self._subscribers[topic].append(callback)
         if hidden:
             self._hidden[topic] += 1
+        else:
+            self._guards[topic] += 1
 
     def remove_subscriber(self, topic, callback, hidden=True):
         """Stop delivering ``topic`` to ``callback`` (its node is cleaned up); drop its queue."""
         self._subscribers[topic].remove(callback)
         if hidden:
             self._hidden[topic] -= 1
+        else:
+            self._guards[topic] -= 1
         kept = [item for item in self._queue if item[0] is not callback]
         self._queue.clear()
         self._queue.extend(kept)
@@ -76,6 +85,10 @@ class IntraProcess:
     def hidden_subscribers(self, topic):
         """Return how many served subscribers of ``topic`` DDS does not see."""
         return self._hidden[topic]
+
+    def guard_readers(self, topic):
+        """Return how many served subscribers of ``topic`` keep a DDS reader (a guard's)."""
+        return self._guards[topic]
 
     def post(self, topic, data):
         """Queue ``data`` for every subscriber of ``topic`` in this process."""
@@ -109,9 +122,13 @@ class IntraProcessPublisher:
         self.handle = publisher.handle
 
     def publish(self, data):
-        """Post the serialized ``data`` here; publish it to DDS if DDS has readers."""
-        self._intra.post(self.topic_name, data)
-        if self._pub.get_subscription_count():
+        """Post the serialized ``data`` here; publish it to DDS if DDS has other readers.
+
+        Other than this process's guard readers, which only count publishers.
+        """
+        intra = self._intra
+        intra.post(self.topic_name, data)
+        if self._pub.get_subscription_count() > intra.guard_readers(self.topic_name):
             self._pub.publish(data)
 
     def get_subscription_count(self):

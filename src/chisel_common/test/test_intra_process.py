@@ -150,6 +150,17 @@ def test_intra_process_delivers_the_bytes_in_order_and_dds_readers_still_get_the
             pub.publish(data)
         assert got_model == [] and got_controller == []  # delivered by the loop, not inside
         assert intra.drain() == 4
+
+        def guard_copy():
+            # The last message the guard's DDS reader holds (depth 1), or None.
+            time.sleep(0.2)  # Fast DDS delivers within publish; ample either way
+            with guarded.handle:
+                taken = guarded.handle.take_message(JointState, True)
+            return None if taken is None else taken[0]
+        # Its only DDS reader a guard's: nothing goes to DDS (the guard counts
+        # publishers, its copy would be dropped).
+        assert intra.guard_readers(topics.JOINT_STATES) == 1
+        assert guard_copy() is None
         assert got_model == sent[:2] and got_controller == sent[:2]
         assert loop.activity == before + 4
         # The barrier counts the served subscriber without a DDS reader.
@@ -170,6 +181,7 @@ def test_intra_process_delivers_the_bytes_in_order_and_dds_readers_still_get_the
             pub.publish(data)
         assert settle(lambda: len(heard) == 3, executor)
         assert heard == sent[2:]
+        assert guard_copy() == sent[-1]  # published to DDS now, the guard's reader gets it too
         intra.drain()
         assert got_model == sent and got_controller == sent
         executor.shutdown()
