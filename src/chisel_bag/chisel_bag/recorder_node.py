@@ -231,7 +231,7 @@ class RecorderNode(GraphNode):
                 self._polled.append((topic, polled))
             else:
                 context.subscribe(self, msg_type, topic, self._callback(topic), topic_qos,
-                                  raw=True)
+                                  raw=True, background=True)
         if self._polled:
             context.create_timer(self, TAKE_PERIOD_S, self._take, order=TAKE_ORDER)
         Diagnostics(self, self._health, context=context)

@@ -110,7 +110,8 @@ class FoxgloveBridgeNode(GraphNode):
             self._loop.add_idle_work(self._idle_send)
         for topic in LIVE_TOPICS:
             context.subscribe(self, message_class(topics.TOPIC_TYPES[topic]), topic,
-                              self._callback(topic), _live_qos(topic), raw=True)
+                              self._callback(topic), _live_qos(topic), raw=True,
+                              background=True)
         Diagnostics(self, self._health, rate_hz=1.0, context=context)
         logger.info(f'live view on {self.server.url} ({len(LIVE_TOPICS)} topics): in the'
                     ' Foxglove app, Open connection > Foxglove WebSocket > this URL')

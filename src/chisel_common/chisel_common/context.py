@@ -77,7 +77,8 @@ class ProcessContext:
             return IntraProcessPublisher(pub, intra)
         return pub
 
-    def subscribe(self, node, msg_type, topic, callback, qos, raw=False, guarded=False):
+    def subscribe(self, node, msg_type, topic, callback, qos, raw=False, guarded=False,
+                  background=False):
         """``node.create_subscription`` whose calls the process's control loop counts.
 
         The loop runs idle work only when no subscription callback is ready; a
@@ -85,7 +86,9 @@ class ProcessContext:
         that this process publishes is served by the intra-process delivery;
         ``guarded``: the caller guards the topic with a
         :class:`~chisel_common.guards.PublisherGuard`, which needs a DDS
-        reader to count the publishers (returned).
+        reader to count the publishers (returned); ``background``: an observer
+        of the topic (the recorder), served after the cycle's own callbacks
+        (:class:`~chisel_common.intra_process.IntraProcess`).
 
         Once :meth:`release` has run for ``node`` the callback is not called
         again: rclpy's EventsExecutor still delivers a message it queued
@@ -111,7 +114,7 @@ class ProcessContext:
             counted = loop.cpu_account.wrap(f'{node.get_name()} {topic}', counted)
         intra = self.intra_process
         if raw and intra is not None and intra.serves(node, topic):
-            intra.add_subscriber(topic, counted, hidden=not guarded)
+            intra.add_subscriber(topic, counted, hidden=not guarded, background=background)
             self._owned[node].append(
                 lambda: intra.remove_subscriber(topic, counted, hidden=not guarded))
             if not guarded:

@@ -24,6 +24,11 @@ class IntraProcess:
     serialized message to the process's subscribers of its topic, and the
     :class:`~chisel_common.loop.ControlLoop` calls them in order on the
     executor's thread: the same bytes, the same callbacks, no copy through DDS.
+    A *background* subscriber (the recorder, the live view: they publish
+    nothing the cycle waits for) is called once the cycle's own callbacks are
+    done, in the order its messages were posted: the recorder's six calls a
+    cycle then no longer sit between the sensor's sample and the drive's
+    command (docs/graph.md, "Intra-process delivery").
 
     Scope: realtime and lock-step mode, raw (serialized) subscriptions, the
     topics in :data:`chisel_common.topics.GRAPH_TOPICS` whose publishing node
@@ -57,15 +62,22 @@ class IntraProcess:
         self._subscribers = {t: [] for t in self.topics}
         self._hidden = collections.Counter()
         self._guards = collections.Counter()
+        self._background = set()
         self._queue = collections.deque()
+        self._later = collections.deque()
 
     def serves(self, node, topic):
         """Return whether ``topic`` goes past DDS for ``node`` (a graph mode, published here)."""
         return topic in self.topics and getattr(node, 'mode', None) in SERVED_MODES
 
-    def add_subscriber(self, topic, callback, hidden=True):
-        """Deliver ``topic`` to ``callback(data)``; ``hidden``: it has no DDS reader."""
+    def add_subscriber(self, topic, callback, hidden=True, background=False):
+        """Deliver ``topic`` to ``callback(data)``; ``hidden``: it has no DDS reader.
+
+        ``background``: called after the queue of the other subscribers is empty.
+        """
         self._subscribers[topic].append(callback)
+        if background:
+            self._background.add(callback)
         if hidden:
             self._hidden[topic] += 1
         else:
@@ -78,9 +90,11 @@ class IntraProcess:
             self._hidden[topic] -= 1
         else:
             self._guards[topic] -= 1
-        kept = [item for item in self._queue if item[0] is not callback]
-        self._queue.clear()
-        self._queue.extend(kept)
+        self._background.discard(callback)
+        for queue in (self._queue, self._later):
+            kept = [item for item in queue if item[0] is not callback]
+            queue.clear()
+            queue.extend(kept)
 
     def hidden_subscribers(self, topic):
         """Return how many served subscribers of ``topic`` DDS does not see."""
@@ -92,15 +106,19 @@ class IntraProcess:
 
     def post(self, topic, data):
         """Queue ``data`` for every subscriber of ``topic`` in this process."""
+        background = self._background
         for callback in self._subscribers[topic]:
-            self._queue.append((callback, data))
+            (self._later if callback in background else self._queue).append((callback, data))
 
     def drain(self):
-        """Call the queued subscribers in order (and what they publish); return how many."""
-        queue = self._queue
+        """Call the queued subscribers in order (and what they publish); return how many.
+
+        The background subscribers' calls, in their order, whenever the others' queue is empty.
+        """
+        queue, later = self._queue, self._later
         n = 0
-        while queue:
-            callback, data = queue.popleft()
+        while queue or later:
+            callback, data = (queue or later).popleft()
             callback(data)
             n += 1
         return n

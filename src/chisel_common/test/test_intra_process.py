@@ -90,6 +90,43 @@ def test_loop_spin_drains_the_delivery_it_is_given():
     assert len(got) == 3 and all(t % 1_000_000 < 20_000 for t in got)  # delivered at once
 
 
+def test_background_subscribers_run_after_the_cycle_in_their_order():
+    # The recorder observes every topic; the cycle's callbacks (and what they
+    # publish) run first, then the recorder's calls in publication order.
+    intra = IntraProcess(['force_sensor', 'virtual_model', 'admittance'])
+    calls = []
+
+    def model(data):
+        calls.append(('model', data))
+        intra.post(topics.REFERENCE, data + 1)
+        intra.post(topics.FEEDFORWARD, data + 1)
+
+    def controller(data):
+        calls.append(('controller', data))
+        intra.post(topics.COMMAND, data + 1)
+
+    def recorder(topic):
+        return lambda data: calls.append(('recorder ' + topic, data))
+    recorders = {t: recorder(t) for t in (topics.WRENCH, topics.REFERENCE,
+                                          topics.FEEDFORWARD, topics.COMMAND)}
+    for topic, callback in recorders.items():
+        intra.add_subscriber(topic, callback, background=True)
+    intra.add_subscriber(topics.WRENCH, model)
+    intra.add_subscriber(topics.FEEDFORWARD, controller)
+    intra.post(topics.WRENCH, 0)
+    assert intra.drain() == 6
+    assert calls == [('model', 0), ('controller', 1),
+                     ('recorder ' + topics.WRENCH, 0), ('recorder ' + topics.REFERENCE, 1),
+                     ('recorder ' + topics.FEEDFORWARD, 1), ('recorder ' + topics.COMMAND, 2)]
+    # Removed, a background subscriber's queued calls go with it.
+    intra.post(topics.WRENCH, 10)
+    intra.remove_subscriber(topics.WRENCH, recorders[topics.WRENCH])
+    calls.clear()
+    intra.drain()
+    assert ('recorder ' + topics.WRENCH, 10) not in calls
+    assert calls[-1] == ('recorder ' + topics.COMMAND, 12)
+
+
 def test_intra_process_serves_only_the_topics_published_here():
     intra = IntraProcess(['force_sensor', 'virtual_model'])
     assert intra.topics == {topics.WRENCH, topics.REFERENCE, topics.FEEDFORWARD, topics.TISSUE}
