@@ -42,6 +42,7 @@ from chisel_common.messages import message_class
 from chisel_common.node_params import ParameterHandler, StartupError
 from chisel_common.params import ParamSpec, graph_parameters
 from chisel_common.qos import lockstep_qos, realtime_qos, status_qos
+from chisel_common.wire import CdrError, stamp_ns
 
 from .definitions import message_definition
 from .metadata import DEFAULT_CHUNK_SIZE
@@ -240,6 +241,23 @@ class RecorderNode(GraphNode):
         queue = self._queue
         counts = self.counts
         now_ns = clock_ns(self)
+        if self.mode == 'lockstep' and topic in topics.GRAPH_TOPICS:
+            # Lock-step: a graph message's log time is its stamp t_k, as in the
+            # simulator's bags, not the sim clock at reception (it moves only
+            # at each /clock, every LOCKSTEP_CLOCK_EVERY steps; docs/graph.md,
+            # "Recorder").
+            clock = now_ns
+
+            def now_ns(data):
+                try:
+                    return stamp_ns(data)
+                except CdrError:
+                    return clock()
+        else:
+            clock = now_ns
+
+            def now_ns(data):
+                return clock()
         inline = self._loop is None
 
         def on_message(data):
@@ -250,7 +268,7 @@ class RecorderNode(GraphNode):
                 if topic not in self._added:
                     # Once per topic, in the executor's thread (it asks the graph).
                     self._add_topic(topic)
-                queue.append((topic, data, now_ns()))
+                queue.append((topic, data, now_ns(data)))
                 if inline:
                     self._drain()
             if self._stop_after and (self.mode != 'lockstep'

@@ -38,7 +38,9 @@ def _wrench(k):
 
 
 def _joints(k):
-    return serialize_message(JointState(name=['x', 'y', 'z'], position=[1e-3 * k] * 3))
+    msg = JointState(name=['x', 'y', 'z'], position=[1e-3 * k] * 3)
+    msg.header.stamp.nanosec = k
+    return serialize_message(msg)
 
 
 @contextlib.contextmanager
@@ -125,6 +127,37 @@ def test_single_writes_give_the_same_messages(tmp_path, monkeypatch, mode):
         assert batches == []
     with Reader(Path(bag)) as reader:
         assert [bytes(d) for _, _, d in reader.messages()] == sent
+
+
+@pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
+def test_log_time_is_the_stamp_in_lockstep_and_the_reception_in_realtime(tmp_path, mode):
+    # Lock-step: a graph message is logged at its stamp t_k (the simulator's
+    # bags do the same), whatever the node's clock says (sim time in the graph,
+    # which moves only at each /clock; the system clock here); a message
+    # without a readable stamp, and the other topics, at the node's clock.
+    # Realtime: every message at its reception.
+    from diagnostic_msgs.msg import DiagnosticArray
+    bag = tmp_path / 'bag'
+    recorded = f'{topics.WRENCH},{topics.DIAGNOSTICS}'
+    stamps = [5_000_000 + k for k in range(3)]
+    before = time.time_ns()
+    with _recorder(bag, mode, recorded) as node:
+        wrench, diagnostics = node._callback(topics.WRENCH), node._callback(topics.DIAGNOSTICS)
+        for stamp in stamps:
+            wrench(_wrench(stamp))
+        wrench(b'\x00\x01\x00')  # too short for a stamp: still recorded
+        diagnostics(serialize_message(DiagnosticArray()))
+        node._last_flush = 0.0  # a flush is due: everything is written
+        node._idle_write(2**62)
+    after = time.time_ns()
+    with Reader(Path(bag)) as reader:
+        logged = [(c.topic, t) for c, t, _ in reader.messages()]
+    assert [topic for topic, _ in logged] == [topics.WRENCH] * 4 + [topics.DIAGNOSTICS]
+    received = [t for _, t in logged]
+    if mode == 'lockstep':
+        assert received[:3] == stamps
+        received = received[3:]
+    assert all(before <= t <= after for t in received), logged
 
 
 def test_chunks_close_in_two_halves_when_the_deadline_leaves_time(tmp_path):

@@ -79,7 +79,7 @@ NODES = (
 SHAPES = ('container', 'processes')
 
 #: Lock-step runs publish /clock at every this many steps (see run_graph).
-LOCKSTEP_CLOCK_EVERY = 10
+LOCKSTEP_CLOCK_EVERY = 100
 
 #: Niceness increment of the recorder process.
 RECORDER_NICE = 5
@@ -288,9 +288,11 @@ def run_graph(config_path, scenario_path, controller='two_dof', mode='lockstep',
     # a short run's bag can lack a topic). In one container they match at once.
     one_process = shape == 'container' and netns is None
     if lockstep:
-        # /clock wakes five sim-time nodes; publishing it every 10th step (the
-        # sensor looking 20 samples ahead) makes the ring ~25 % faster, and no
-        # computation reads the clock (every value is keyed by its stamp).
+        # /clock wakes five sim-time nodes and the sensor, about 0.6 ms a
+        # message in the container; publishing it every 100th step (the sensor
+        # looking 200 samples ahead) makes the ring ~1.5x as fast as every 10th,
+        # and no computation reads the clock (every value is keyed by its stamp;
+        # the recorder logs a graph message at its stamp). docs/graph.md, "Timing modes".
         params['drive_sim'].update(max_steps=n, start_barrier=ends,
                                    clock_every_steps=LOCKSTEP_CLOCK_EVERY,
                                    settle_s=0.5 if one_process else 2.0)
