@@ -26,9 +26,9 @@ class IntraProcess:
     executor's thread: the same bytes, the same callbacks, no copy through DDS.
     A *background* subscriber (the recorder, the live view: they publish
     nothing the cycle waits for) is called once the cycle's own callbacks are
-    done, in the order its messages were posted: the recorder's six calls a
-    cycle then no longer sit between the sensor's sample and the drive's
-    command (docs/graph.md, "Intra-process delivery").
+    done, in the order its messages were posted: the recorder's calls (four
+    a cycle came before the command) then no longer sit between the sensor's
+    sample and the drive's command (docs/graph.md, "Intra-process delivery").
 
     Scope: realtime and lock-step mode, raw (serialized) subscriptions, the
     topics in :data:`chisel_common.topics.GRAPH_TOPICS` whose publishing node
@@ -45,7 +45,7 @@ class IntraProcess:
     publisher does not count those readers as DDS readers to send to: their
     copy would cost a Fast DDS delivery in ``publish`` and an executor wake-up
     for a callback that drops it (two a cycle, the command's and the
-    wrench's; docs/results.md, "Lock-step in one process").
+    wrench's; docs/results.md, "Observers last, fewer clocks, 2026-12-25 morning").
     :class:`~chisel_common.graph_endpoints.GraphBarrier` counts the served
     subscribers that have no DDS reader as present.
 

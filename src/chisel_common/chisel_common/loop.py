@@ -227,8 +227,8 @@ def clock_ns(node):
     reads it about ten times faster than ``node.get_clock().now()`` (the
     1 kHz paths read it several times a cycle). With sim time (lock-step) the
     clock's handle is read as ``Clock.now`` reads it, without the ``Time``
-    that ``now`` builds: 0.8 against 2.3 us a call (docs/results.md,
-    "Lock-step in one process"), a dozen calls a step.
+    that ``now`` builds: 0.9-1.7 against 2.5-4.0 us a call (docs/results.md,
+    "Observers last, fewer clocks, 2026-12-25 morning"), a dozen calls a step.
     """
     if node.get_parameter('use_sim_time').value:
         handle = node.get_clock().handle
