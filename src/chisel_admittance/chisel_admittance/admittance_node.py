@@ -73,6 +73,7 @@ class AdmittanceNode(ManagedGraphNode):
         self.core = None
         self.driver = None
         self.pub_command = None
+        self._polled_states = None
         self.params = ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
         self._wire = graph_layouts(self.params.values['axes'])
@@ -111,8 +112,15 @@ class AdmittanceNode(ManagedGraphNode):
                           raw=True)
         context.subscribe(self, JointState, topics.FEEDFORWARD, self._on_feedforward, sub_qos,
                           raw=True)
-        context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
-                          raw=True)
+        # Realtime in a process of its own: the drive states are taken from
+        # their DDS reader when an input arrives (and at the watchdog), not
+        # dispatched one wake-up each (docs/graph.md, "Drive states taken,
+        # not dispatched").
+        self._polled_states = context.polled_subscription(
+            self, JointState, topics.JOINT_STATES, sub_qos) if self.mode == 'realtime' else None
+        if self._polled_states is None:
+            context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
+                              raw=True)
         #: The timing mode's driver: it joins the inputs and decides when
         #: :meth:`compute` runs (and, realtime, the watchdog).
         self.driver = DRIVERS[self.mode](self)
@@ -126,9 +134,10 @@ class AdmittanceNode(ManagedGraphNode):
         self.driver.deactivate()
 
     def release_graph(self):
-        """Drop the driver and the publisher (destroyed)."""
+        """Drop the driver, the publisher and the polled reader (destroyed)."""
         self.driver = None
         self.pub_command = None
+        self._polled_states = None
 
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
@@ -178,10 +187,16 @@ class AdmittanceNode(ManagedGraphNode):
             n = self._num_axes
             self.driver.input_arrived('feedforward', t_ns, (v[:n], v[n:]))
 
-    def _on_state(self, data):
+    def _on_state(self, data, rx_ns=None):
         t_ns, x_d = self._decode(self._wire.joint_states, data, 'position')
         if t_ns is not None:
-            self.driver.state_arrived(t_ns, x_d)
+            self.driver.state_arrived(t_ns, x_d, rx_ns)
+
+    def take_states(self):
+        """Hand the drive states waiting in a polled reader to the driver, in reception order."""
+        if self._polled_states is not None:
+            for data, rx_ns in self._polled_states.take():
+                self._on_state(data, rx_ns)
 
     def compute(self, t_ns, ref, ff, x_d):
         """Command cycle ``t_ns`` from reference, feed-forward and drive position: the one step.
@@ -309,10 +324,10 @@ class RealtimeCycle:
         if 'watchdog.timeout_s' in changed:
             self.watchdog_timer.timer_period_ns = int(self._watchdog_period_s(values) * 1e9)
 
-    def state_arrived(self, t_ns, x_d):
-        """Keep drive position ``x_d`` as the latest."""
+    def state_arrived(self, t_ns, x_d, rx_ns=None):
+        """Keep drive position ``x_d`` (received at ``rx_ns``, default now) as the latest."""
         self._latest_state = x_d
-        self._latest_state_rx_ns = self._node._now_ns()
+        self._latest_state_rx_ns = self._node._now_ns() if rx_ns is None else rx_ns
 
     def activate(self):
         """Command again: from zero, fading in (the phase lead restarts)."""
@@ -329,6 +344,7 @@ class RealtimeCycle:
         """Compute once the reference and feed-forward of ``t_ns`` are in, if fresh."""
         if not self._node.active:
             return
+        self._node.take_states()
         ready = self._join.put(name, t_ns, value)
         if not ready:
             return
@@ -373,6 +389,7 @@ class RealtimeCycle:
         if self._last_input_rx_ns is None or not self._node.active:
             return  # not started (or inactive): the drive holds zero on its own
         node = self._node
+        node.take_states()
         now = node._now_ns()
         timeout_ns = node.params.values['watchdog.timeout_s'] * 1e9
         input_age = now - self._last_input_rx_ns
@@ -406,7 +423,7 @@ class LockstepCycle:
     def parameters_changed(self, values, changed):
         """Do nothing: lock-step has no timers to follow a change."""
 
-    def state_arrived(self, t_ns, x_d):
+    def state_arrived(self, t_ns, x_d, rx_ns=None):
         """Drive state ``t_ns`` joins the inputs of its step."""
         self.input_arrived('state', t_ns, x_d)
 

@@ -85,8 +85,14 @@ class VirtualModelNode(GraphNode):
         driver_class = DRIVERS[self.mode]
         sub_wrench = context.subscribe(self, WrenchStamped, topics.WRENCH, self._on_wrench,
                                        driver_class.wrench_qos(qos), raw=True, guarded=True)
-        context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
-                          raw=True)
+        # Realtime in a process of its own: the drive states are taken from
+        # their DDS reader when a wrench arrives, not dispatched one wake-up
+        # each (docs/graph.md, "Drive states taken, not dispatched").
+        self._polled_states = context.polled_subscription(
+            self, JointState, topics.JOINT_STATES, sub_qos) if self.mode == 'realtime' else None
+        if self._polled_states is None:
+            context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
+                              raw=True)
         self.cycles = 0
         self.stale_cycles = 0
         self.bad_messages = 0
@@ -120,7 +126,7 @@ class VirtualModelNode(GraphNode):
             return
         self.driver.wrench_arrived(t_ns, [wrench[c] for c in self._columns])
 
-    def _on_state(self, data):
+    def _on_state(self, data, rx_ns=None):
         try:
             t_ns, x_d = self._wire.joint_states.decode(data, 'position')
         except CdrError:
@@ -129,7 +135,13 @@ class VirtualModelNode(GraphNode):
         if not all(map(math.isfinite, x_d)):
             self.bad_messages += 1
             return
-        self.driver.state_arrived(t_ns, x_d, data)
+        self.driver.state_arrived(t_ns, x_d, data, rx_ns)
+
+    def take_states(self):
+        """Hand the drive states waiting in a polled reader to the driver, in reception order."""
+        if self._polled_states is not None:
+            for data, rx_ns in self._polled_states.take():
+                self._on_state(data, rx_ns)
 
     def compute(self, t_ns, force, x_d):
         """Run cycle ``t_ns`` on ``force`` and drive position ``x_d``; publish: the one step."""
@@ -193,6 +205,7 @@ class RealtimeCycle:
     def wrench_arrived(self, t_ns, force):
         """Compute the cycle of wrench ``t_ns`` with the latest drive state."""
         node = self._node
+        node.take_states()
         now = node._now_ns()
         p = node.params.values
         if not self.guard.check(now):
@@ -217,9 +230,9 @@ class RealtimeCycle:
             self._resync_to_drive(at_rest=drive_gone)
         node.compute(t_ns, force, self._latest_state)
 
-    def state_arrived(self, t_ns, x_d, data):
-        """Keep drive state ``x_d`` (serialized: ``data``) as the latest."""
-        now = self._node._now_ns()
+    def state_arrived(self, t_ns, x_d, data, rx_ns=None):
+        """Keep drive state ``x_d`` (serialized: ``data``, received at ``rx_ns``) as the latest."""
+        now = self._node._now_ns() if rx_ns is None else rx_ns
         if self._latest_state_rx_ns is not None and \
                 now - self._latest_state_rx_ns > self._node.params.values['resync_gap_s'] * 1e9:
             self._resync = True  # the drive was gone; restarted, it may be elsewhere
@@ -283,7 +296,7 @@ class LockstepCycle:
         for t, (x_d, f) in self._join.put('wrench', t_ns, force):
             self._node.compute(t, f, x_d)
 
-    def state_arrived(self, t_ns, x_d, data):
+    def state_arrived(self, t_ns, x_d, data, rx_ns=None):
         """Compute every cycle that drive state ``t_ns`` completes."""
         for t, (x, f) in self._join.put('state', t_ns, x_d):
             self._node.compute(t, f, x)
