@@ -111,6 +111,7 @@ class Diagnostics:
         self._period_s = 1.0 / rate_hz
         self._next = time.monotonic()
         loop = context.loop if context is not None else None
+        self._loop = loop
         if loop is not None:
             loop.add_idle_work(self._idle)
         else:
@@ -121,9 +122,14 @@ class Diagnostics:
     def _idle(self, until_ns):
         now = time.monotonic()
         # Published when due and the deadline leaves time, or at the latest one
-        # period late (a loop that never has 0.5 ms to spare, e.g. at 2 kHz).
+        # period late (a loop that never has 0.5 ms to spare, e.g. at 2 kHz);
+        # one node's status a pass: the nodes of a process fall due together,
+        # and five statuses forced out in one slot (~0.1-0.4 ms each) ran past
+        # a 2 kHz deadline every time (docs/results.md, "Observers last, fewer
+        # clocks, 2026-12-25 morning").
         if now >= self._next and (time.time_ns() < until_ns - self.PUBLISH_NS
-                                  or now >= self._next + self._period_s):
+                                  or now >= self._next + self._period_s) \
+                and self._loop.claim_pass():
             self._next = max(self._next + self._period_s, now)
             self.publish()
         return False

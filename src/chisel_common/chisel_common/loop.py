@@ -95,6 +95,12 @@ class ControlLoop:
         self.wake_early_ns = int(wake_early_ns)
         self._timers = []
         self._idle = []
+        #: Passes of :meth:`run_idle` so far; idle work that should take one
+        #: slot a pass across its instances (the nodes' statuses) compares it
+        #: with :attr:`claimed_pass`.
+        self.idle_pass = 0
+        #: The pass the last such work ran in (``claim_pass``).
+        self.claimed_pass = -1
         #: Subscription callbacks run so far (see :meth:`ProcessContext.subscribe`).
         self.activity = 0
         #: CPU per callback (``CHISEL_CPU_ACCOUNT``, chisel_common.cpu_account), or None.
@@ -134,8 +140,16 @@ class ControlLoop:
                 nxt = timer.deadline_ns
         return nxt
 
+    def claim_pass(self):
+        """Return whether this idle pass is still free for work taken one a pass; take it."""
+        if self.claimed_pass == self.idle_pass:
+            return False
+        self.claimed_pass = self.idle_pass
+        return True
+
     def run_idle(self, until_ns):
         """Run the idle work until ``until_ns``; return whether any remains."""
+        self.idle_pass += 1
         more = False
         for work in self._idle:
             more = work(until_ns) or more

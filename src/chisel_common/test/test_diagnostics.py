@@ -1,5 +1,7 @@
 """chisel_common.diagnostics: latency statistics against nearest-rank percentiles."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -46,3 +48,51 @@ def test_latency_stats_empty_and_negative():
     assert stats.summary() == {}
     stats.add(-1e-6)  # a clock step backwards counts as zero latency
     assert stats.summary()['p50'] <= 2e-6
+
+
+def test_the_statuses_of_one_process_are_published_one_an_idle_pass():
+    # Five nodes of one process fall due together; with no slot that has the
+    # 0.5 ms a status asks for (2 kHz), each is forced out one period late,
+    # one status a pass of the loop's idle work, not five in one slot. Read
+    # back by a real /diagnostics subscriber.
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.serialization import deserialize_message
+
+    from chisel_common import topics
+    from chisel_common.context import ProcessContext
+    from chisel_common.diagnostics import Diagnostics
+    from chisel_common.loop import ControlLoop
+    from chisel_common.testing import RawListener
+    rclpy.init()
+    try:
+        loop = ControlLoop()
+        context = ProcessContext(loop)
+        nodes = [rclpy.create_node(f'node{i}', namespace='/chisel') for i in range(5)]
+        statuses = [Diagnostics(n, lambda: (DiagnosticStatus.OK, 'ok', {}), rate_hz=0.5,
+                                context=context) for n in nodes]
+        with RawListener(DiagnosticArray, topics.DIAGNOSTICS) as listener:
+            assert listener.wait_for(lambda: all(
+                s._pub.get_subscription_count() == 1 for s in statuses))
+            for status in statuses:
+                status._next -= 2 * status._period_s  # due, and a period late
+            no_time = time.time_ns()  # the next deadline is now: no slot to spare
+            published = []
+            for _ in range(5):
+                before = len(listener.messages)
+                loop.run_idle(no_time)
+                listener.wait_for(lambda: len(listener.messages) > before, timeout_s=2.0)
+                listener.wait_for(lambda: False, timeout_s=0.1)  # and any others of this pass
+                published.append(len(listener.messages) - before)
+            assert published == [1, 1, 1, 1, 1]
+            # Each published is due again in a period (2 s): two more passes now, nothing.
+            loop.run_idle(no_time)
+            loop.run_idle(no_time)
+            assert not listener.wait_for(lambda: len(listener.messages) > 5, timeout_s=0.3)
+            names = [deserialize_message(bytes(m), DiagnosticArray).status[0].name
+                     for m in listener.messages]
+            assert sorted(names) == [f'chisel/node{i}' for i in range(5)]
+        for node in nodes:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
