@@ -146,6 +146,37 @@ class RawListener:
 
 
 @contextlib.contextmanager
+def spun_node(name, namespace=None, **kwargs):
+    """Yield ``(node, executor)``: a node in an rclpy context of its own, an EventsExecutor.
+
+    The test spins the executor itself (:func:`spin_until`); ``kwargs`` go to
+    ``rclpy.create_node``. Leaving it destroys the node and shuts the context down.
+    """
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node(name, namespace=namespace, context=context, **kwargs)
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        yield node, executor
+        executor.remove_node(node)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executors, seconds, until=lambda: False):
+    """Spin ``executors`` in turn for ``seconds`` at most, or until ``until()`` is true."""
+    import time
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not until():
+        for executor in executors:
+            executor.spin_once(timeout_sec=0.01)
+
+
+@contextlib.contextmanager
 def sigint_interrupts():
     """Give SIGINT Python's default handler while inside (and so its children's default)."""
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)

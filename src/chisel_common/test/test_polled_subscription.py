@@ -8,11 +8,9 @@ return every message published, in order, each with a reception time between
 its send and the take.
 """
 
-import contextlib
 import time
 
 import rclpy
-from rclpy.experimental import EventsExecutor
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
@@ -20,33 +18,12 @@ from chisel_common import topics
 from chisel_common.context import GraphNode, ProcessContext
 from chisel_common.loop import ControlLoop
 from chisel_common.qos import realtime_qos
-
-
-@contextlib.contextmanager
-def _spun_node(name):
-    """A node ``/chisel/<name>`` in its own context with an EventsExecutor (spun by hand)."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node(name, namespace='/chisel', context=context)
-        executor = EventsExecutor(context=context)
-        executor.add_node(node)
-        yield node, executor
-        executor.remove_node(node)
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
-
-
-def _spin(executors, seconds, until=lambda: False):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end and not until():
-        for executor in executors:
-            executor.spin_once(timeout_sec=0.01)
+from chisel_common.testing import spin_until, spun_node
 
 
 def test_a_polled_subscription_is_the_nodes_endpoint_and_is_taken_not_dispatched():
-    with _spun_node('recorder') as (node, rx), _spun_node('drive_sim') as (sender, tx):
+    with spun_node('recorder', '/chisel') as (node, rx), \
+            spun_node('drive_sim', '/chisel') as (sender, tx):
         process = ProcessContext(loop=ControlLoop())
         # Built after the node was added to its executor, as a node's
         # subscriptions are (the executor reads the node's list on each update).
@@ -54,7 +31,7 @@ def test_a_polled_subscription_is_the_nodes_endpoint_and_is_taken_not_dispatched
                                              realtime_qos(depth=1000))
         assert polled is not None and polled.topic_name == topics.JOINT_STATES
         pub = sender.create_publisher(JointState, topics.JOINT_STATES, realtime_qos())
-        _spin((rx, tx), 20.0, lambda: pub.get_subscription_count() == 1)
+        spin_until((rx, tx), 20.0, lambda: pub.get_subscription_count() == 1)
         assert pub.get_subscription_count() == 1
         infos = node.get_subscriptions_info_by_topic(topics.JOINT_STATES)
         assert [(i.node_name, i.node_namespace) for i in infos] == [('recorder', '/chisel')]
@@ -68,7 +45,7 @@ def test_a_polled_subscription_is_the_nodes_endpoint_and_is_taken_not_dispatched
             pub.publish(sent[-1])
         # The executor spins meanwhile: it must not dispatch the subscription,
         # so the reader keeps every message.
-        _spin((rx, tx), 1.0)
+        spin_until((rx, tx), 1.0)
         assert polled.dispatched == 0
         before_take = time.time_ns()
         got = polled.take()
@@ -76,13 +53,13 @@ def test_a_polled_subscription_is_the_nodes_endpoint_and_is_taken_not_dispatched
         assert all(s <= t <= before_take for s, (_, t) in zip(sent_ns, got))
         assert polled.take() == []
         process.release(node)  # destroys it: its endpoint leaves the graph
-        _spin((rx, tx), 20.0, lambda: pub.get_subscription_count() == 0)
+        spin_until((rx, tx), 20.0, lambda: pub.get_subscription_count() == 0)
         assert pub.get_subscription_count() == 0
         assert polled.take() == []  # destroyed: nothing, no error
 
 
 def test_no_polled_subscription_without_a_loop():
-    with _spun_node('recorder') as (node, _):
+    with spun_node('recorder', '/chisel') as (node, _):
         assert ProcessContext().polled_subscription(
             node, JointState, topics.JOINT_STATES, realtime_qos()) is None
 
