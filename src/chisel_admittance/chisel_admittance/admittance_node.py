@@ -73,7 +73,9 @@ class AdmittanceNode(ManagedGraphNode):
         self.core = None
         self.driver = None
         self.pub_command = None
-        self._polled_states = None
+        #: Hand the drive states waiting in a polled reader to the driver
+        #: (configure_graph makes it; nothing to take before).
+        self.take_states = lambda: None
         self.params = ParameterHandler(self, NODE_PARAMETERS, self._rebuild)
         self.mode = self.params.values['timing_mode']
         self._wire = graph_layouts(self.params.values['axes'])
@@ -116,11 +118,9 @@ class AdmittanceNode(ManagedGraphNode):
         # their DDS reader when an input arrives (and at the watchdog), not
         # dispatched one wake-up each (docs/graph.md, "Drive states taken,
         # not dispatched").
-        self._polled_states = context.polled_subscription(
-            self, JointState, topics.JOINT_STATES, sub_qos) if self.mode == 'realtime' else None
-        if self._polled_states is None:
-            context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
-                              raw=True)
+        self.take_states = context.taken_subscription(
+            self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
+            poll=self.mode == 'realtime')
         #: The timing mode's driver: it joins the inputs and decides when
         #: :meth:`compute` runs (and, realtime, the watchdog).
         self.driver = DRIVERS[self.mode](self)
@@ -134,10 +134,9 @@ class AdmittanceNode(ManagedGraphNode):
         self.driver.deactivate()
 
     def release_graph(self):
-        """Drop the driver, the publisher and the polled reader (destroyed)."""
+        """Drop the driver and the publisher (destroyed)."""
         self.driver = None
         self.pub_command = None
-        self._polled_states = None
 
     # ---------------------------------------------------------------- parameters
     def _rebuild(self, values, changed):
@@ -191,12 +190,6 @@ class AdmittanceNode(ManagedGraphNode):
         t_ns, x_d = self._decode(self._wire.joint_states, data, 'position')
         if t_ns is not None:
             self.driver.state_arrived(t_ns, x_d, rx_ns)
-
-    def take_states(self):
-        """Hand the drive states waiting in a polled reader to the driver, in reception order."""
-        if self._polled_states is not None:
-            for data, rx_ns in self._polled_states.take():
-                self._on_state(data, rx_ns)
 
     def compute(self, t_ns, ref, ff, x_d):
         """Command cycle ``t_ns`` from reference, feed-forward and drive position: the one step.

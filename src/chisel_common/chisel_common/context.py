@@ -151,6 +151,27 @@ class ProcessContext:
         self._owned[node].append(made[0].destroy)
         return made[0]
 
+    def taken_subscription(self, node, msg_type, topic, callback, qos, poll=True):
+        """Subscribe ``callback`` to ``topic`` (raw); return ``take()``, called before each use.
+
+        With ``poll`` and where :meth:`polled_subscription` makes one (a loop,
+        the topic not served here), the messages wait in the DDS reader and
+        ``take()`` calls ``callback(data, rx_ns)`` for each, in reception
+        order, with its reception time: no executor wake-up per message (a
+        latest-value input, the drive's state; docs/graph.md, "Drive states
+        taken, not dispatched"). Otherwise the subscription is dispatched
+        (:meth:`subscribe`, ``callback(data)``) and ``take()`` does nothing.
+        """
+        polled = self.polled_subscription(node, msg_type, topic, qos) if poll else None
+        if polled is None:
+            self.subscribe(node, msg_type, topic, callback, qos, raw=True)
+            return _nothing
+
+        def take():
+            for data, rx_ns in polled.take():
+                callback(data, rx_ns)
+        return take
+
     def create_timer(self, node, period_s, callback, order=0):
         """Create a periodic callback: on the process's control loop, else an rcl timer.
 
@@ -176,6 +197,10 @@ class ProcessContext:
         """
         for undo in self._owned.pop(node, ()):
             undo()
+
+
+def _nothing():
+    """``take()`` of a dispatched subscription."""
 
 
 class PolledSubscription:

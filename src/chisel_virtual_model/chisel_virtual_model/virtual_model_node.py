@@ -88,11 +88,10 @@ class VirtualModelNode(GraphNode):
         # Realtime in a process of its own: the drive states are taken from
         # their DDS reader when a wrench arrives, not dispatched one wake-up
         # each (docs/graph.md, "Drive states taken, not dispatched").
-        self._polled_states = context.polled_subscription(
-            self, JointState, topics.JOINT_STATES, sub_qos) if self.mode == 'realtime' else None
-        if self._polled_states is None:
-            context.subscribe(self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
-                              raw=True)
+        #: Hand the drive states waiting in the reader to the driver (where polled).
+        self.take_states = context.taken_subscription(
+            self, JointState, topics.JOINT_STATES, self._on_state, sub_qos,
+            poll=self.mode == 'realtime')
         self.cycles = 0
         self.stale_cycles = 0
         self.bad_messages = 0
@@ -136,12 +135,6 @@ class VirtualModelNode(GraphNode):
             self.bad_messages += 1
             return
         self.driver.state_arrived(t_ns, x_d, data, rx_ns)
-
-    def take_states(self):
-        """Hand the drive states waiting in a polled reader to the driver, in reception order."""
-        if self._polled_states is not None:
-            for data, rx_ns in self._polled_states.take():
-                self._on_state(data, rx_ns)
 
     def compute(self, t_ns, force, x_d):
         """Run cycle ``t_ns`` on ``force`` and drive position ``x_d``; publish: the one step."""
