@@ -241,23 +241,10 @@ class RecorderNode(GraphNode):
         queue = self._queue
         counts = self.counts
         now_ns = clock_ns(self)
-        if self.mode == 'lockstep' and topic in topics.GRAPH_TOPICS:
-            # Lock-step: a graph message's log time is its stamp t_k, as in the
-            # simulator's bags, not the sim clock at reception (it moves only
-            # at each /clock, every LOCKSTEP_CLOCK_EVERY steps; docs/graph.md,
-            # "Recorder").
-            clock = now_ns
-
-            def now_ns(data):
-                try:
-                    return stamp_ns(data)
-                except CdrError:
-                    return clock()
-        else:
-            clock = now_ns
-
-            def now_ns(data):
-                return clock()
+        # Lock-step: a graph message's log time is its stamp t_k, as in the
+        # simulator's bags, not the sim clock at reception (it moves only at
+        # each /clock, every LOCKSTEP_CLOCK_EVERY steps; docs/graph.md, "Recorder").
+        stamped = self.mode == 'lockstep' and topic in topics.GRAPH_TOPICS
         inline = self._loop is None
 
         def on_message(data):
@@ -268,7 +255,7 @@ class RecorderNode(GraphNode):
                 if topic not in self._added:
                     # Once per topic, in the executor's thread (it asks the graph).
                     self._add_topic(topic)
-                queue.append((topic, data, now_ns(data)))
+                queue.append((topic, data, _stamp_or(data, now_ns) if stamped else now_ns()))
                 if inline:
                     self._drain()
             if self._stop_after and (self.mode != 'lockstep'
@@ -467,6 +454,14 @@ class RecorderNode(GraphNode):
             return
         self.get_logger().info(f'bag finalized: {self.writer.bag_dir} '
                                f'({self.writer.message_count} messages)')
+
+
+def _stamp_or(data, now_ns):
+    """Return the header stamp of ``data`` [ns], or ``now_ns()`` where it has none readable."""
+    try:
+        return stamp_ns(data)
+    except CdrError:
+        return now_ns()
 
 
 def main(args=None):
