@@ -59,10 +59,10 @@ class IntraProcess:
         local = {f'/chisel/{n}' for n in local_nodes}
         self.topics = frozenset(t for t in topics.GRAPH_TOPICS
                                 if topics.PUBLISHER_NODE[t] in local)
+        #: Per topic: (callback, the queue its calls wait in).
         self._subscribers = {t: [] for t in self.topics}
         self._hidden = collections.Counter()
         self._guards = collections.Counter()
-        self._background = set()
         self._queue = collections.deque()
         self._later = collections.deque()
 
@@ -75,9 +75,7 @@ class IntraProcess:
 
         ``background``: called after the queue of the other subscribers is empty.
         """
-        self._subscribers[topic].append(callback)
-        if background:
-            self._background.add(callback)
+        self._subscribers[topic].append((callback, self._later if background else self._queue))
         if hidden:
             self._hidden[topic] += 1
         else:
@@ -85,12 +83,12 @@ class IntraProcess:
 
     def remove_subscriber(self, topic, callback, hidden=True):
         """Stop delivering ``topic`` to ``callback`` (its node is cleaned up); drop its queue."""
-        self._subscribers[topic].remove(callback)
+        subscribers = self._subscribers[topic]
+        subscribers.remove(next(s for s in subscribers if s[0] is callback))
         if hidden:
             self._hidden[topic] -= 1
         else:
             self._guards[topic] -= 1
-        self._background.discard(callback)
         for queue in (self._queue, self._later):
             kept = [item for item in queue if item[0] is not callback]
             queue.clear()
@@ -106,9 +104,8 @@ class IntraProcess:
 
     def post(self, topic, data):
         """Queue ``data`` for every subscriber of ``topic`` in this process."""
-        background = self._background
-        for callback in self._subscribers[topic]:
-            (self._later if callback in background else self._queue).append((callback, data))
+        for callback, queue in self._subscribers[topic]:
+            queue.append((callback, data))
 
     def drain(self):
         """Call the queued subscribers in order (and what they publish); return how many.
