@@ -109,6 +109,9 @@ class Drive:
         self._n = len(self._coef)
         self._time_constant = self.time_constant_s.tolist()
         self._gain = self.gain.tolist()
+        # hold()'s per-axis constants: T_m, K_m, the velocity limit, the stops.
+        self._hold_axes = tuple(zip(self._time_constant, self._gain, self._limits,
+                                    self.travel_min_m.tolist(), self.travel_max_m.tolist()))
         self.imperfections = imperfections or DriveImperfections()
         self._ideal = self.imperfections.is_ideal()
         if not self._ideal:
@@ -214,6 +217,45 @@ class Drive:
             coef.append((1.0 - one_minus_a, one_minus_a * k_m, cxv,
                          k_m * (duration_s - cxv), lo, hi))
         return self._advance(coef, command_m_s, disturbance_m_s)
+
+    def hold(self, command_m_s, duration_s, force_n=None):
+        """Advance ``duration_s`` (>= 0) with the command held, as :meth:`advance`; report nothing.
+
+        The realtime node's step: it advances the plant twice a cycle (to the
+        deadline, to the command's arrival) and uses no :class:`DriveStep`.
+        The ideal drive's span is computed in one pass over the axes, the
+        same operations in the same order as :meth:`advance` (the results are
+        equal to the bit; docs/results.md, "The drive's realtime step");
+        ``command_m_s`` is a sequence of one float per axis.
+        """
+        if not self._ideal or duration_s == self.dt_s:
+            self.advance(command_m_s, duration_s, force_n=force_n)
+            return
+        if not duration_s >= 0.0:
+            raise ValueError(f'duration_s must be >= 0, got {duration_s}')
+        expm1, isfinite = math.expm1, math.isfinite
+        xs, vs = self._x, self._v
+        x_new, v_new = [], []
+        for i, (t_m, k_m, limit, lo, hi) in enumerate(self._hold_axes):
+            u = command_m_s[i]
+            if not isfinite(u):
+                u = 0.0
+            elif abs(u) > limit:
+                u = limit if u > 0.0 else -limit
+            total = u + 0.0  # advance's u + d, with d = 0 (the sign of a zero too)
+            one_minus_a = -expm1(-duration_s / t_m)
+            cxv = t_m * one_minus_a
+            v = vs[i]
+            x = xs[i] + cxv * v + k_m * (duration_s - cxv) * total
+            v = (1.0 - one_minus_a) * v + one_minus_a * k_m * total
+            if x < lo:
+                x, v = lo, max(v, 0.0)
+            elif x > hi:
+                x, v = hi, min(v, 0.0)
+            x_new.append(x)
+            v_new.append(v)
+        self._x = self._xm = x_new
+        self._v = self._vm = v_new
 
     def _advance(self, coefficients, command_m_s, disturbance_m_s):
         n = self.num_axes

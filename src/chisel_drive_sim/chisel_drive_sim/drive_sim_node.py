@@ -367,8 +367,8 @@ class RealtimeDrive:
 
     def _advance_to(self, t_ns):
         if t_ns > self._plant_ns:
-            self._node.drive.advance(self._command, (t_ns - self._plant_ns) * 1e-9,
-                                     force_n=self._node.force)
+            self._node.drive.hold(self._command, (t_ns - self._plant_ns) * 1e-9,
+                                  force_n=self._node.force)
             self._plant_ns = t_ns
 
     def health(self, values):

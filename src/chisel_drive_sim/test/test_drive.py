@@ -137,6 +137,28 @@ def test_advance_by_one_period_is_step_and_split_periods_compose():
     np.testing.assert_allclose(c.velocity, a.velocity, rtol=1e-10, atol=1e-15)
 
 
+def test_hold_equals_advance_to_the_bit():
+    # The node's step (no report) against advance: random spans (a period
+    # among them), commands beyond the limit, a NaN, and the hard stops.
+    rng = np.random.default_rng(7)
+    a = make(travel_min_m=-0.002, travel_max_m=0.003, velocity_limit=[0.76, 0.5, 0.3])
+    b = make(travel_min_m=-0.002, travel_max_m=0.003, velocity_limit=[0.76, 0.5, 0.3])
+    stops = 0
+    for k in range(2000):
+        u = rng.uniform(-1.0, 1.0, 3).tolist()
+        if k % 97 == 0:
+            u[1] = float('nan')
+        span = DT if k % 5 == 0 else float(rng.uniform(0.0, 2 * DT))
+        step = a.advance(u, span)
+        b.hold(u, span)
+        stops += int(step.at_stop.any())
+        assert b._x == a._x and b._v == a._v, k
+        assert [str(v) for v in b.velocity] == [str(v) for v in a.velocity], k  # zero signs
+    assert stops > 100  # the stops were reached, not only free motion
+    with pytest.raises(ValueError, match='duration_s'):
+        b.hold([0.0] * 3, -1e-4)
+
+
 def test_advance_keeps_the_limits_and_rejects_negative_spans():
     drive = make(travel_max_m=0.001)
     drive.advance([10.0, np.nan, 0.0], 0.01)
