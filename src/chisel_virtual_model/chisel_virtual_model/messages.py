@@ -2,6 +2,8 @@
 
 from chisel_common.wire import graph_layouts
 
+from .model_kernel import ModelValues
+
 __all__ = ['output_bytes']
 
 
@@ -23,6 +25,9 @@ def output_bytes(t_ns, out, layouts=graph_layouts(3), resyncs=0):
     - tissue: supported object z, situation and split as positions;
       effort[0] = peak of a blow ending now.
     """
+    if type(out) is ModelValues:
+        return _row_bytes(t_ns, out.row, out.force_n, out._a, layouts, resyncs)
+
     def floats(values):  # a ModelOutput's arrays, or a compiled cycle's lists
         return values if isinstance(values, list) else values.tolist()
 
@@ -42,4 +47,23 @@ def output_bytes(t_ns, out, layouts=graph_layouts(3), resyncs=0):
         layouts.tissue.encode(t_ns,
                               (out.supported_position_m, float(out.contact), float(out.split)),
                               (out.blow_peak_n, 0.0, 0.0)),
+    )
+
+
+def _row_bytes(t_ns, r, f, a, layouts, resyncs):
+    """:func:`output_bytes` of a compiled cycle: the same fields, sliced from its output row.
+
+    The row's blocks of ``a`` floats: filtered force, reference position,
+    velocity, next position, next velocity, feed-forward position, velocity,
+    proper feed-forward position, velocity; then z, contact, split, peak.
+    """
+    a2, a3, a4, a5, a6, a7, a8, a9 = (i * a for i in range(2, 10))
+    f_v = r[:a]
+    return (
+        layouts.reference.encode(t_ns, r[a:a2] + r[a3:a4] + [float(resyncs)],
+                                 r[a2:a3] + r[a4:a5] + [0.0], f + f + [0.0]),
+        layouts.feedforward.encode(t_ns, r[a5:a6] + r[a7:a8], r[a6:a7] + r[a8:a9], f_v + f_v),
+        layouts.tissue.encode(t_ns, (r[a9], 1.0 if r[a9 + 1] != 0.0 else 0.0,
+                                     1.0 if r[a9 + 2] != 0.0 else 0.0),
+                              (r[a9 + 3], 0.0, 0.0)),
     )

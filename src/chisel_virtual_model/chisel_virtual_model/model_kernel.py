@@ -319,25 +319,56 @@ def kernels():
     return jit.node_kernels(__package__, AOT, _JIT, _warm_up)
 
 
-class ModelValues:
-    """One compiled cycle's outputs as lists: the fields of ModelOutput the node publishes."""
+def _block(i, doc):
+    """A property: block ``i`` (``a`` floats) of a :class:`ModelValues` row, as a list."""
+    def get(self):
+        a = self._a
+        return self.row[i * a:(i + 1) * a]
+    return property(get, doc=doc)
 
-    __slots__ = ('force_n', 'filtered_force_n', 'reference_position_m',
-                 'reference_velocity_m_s', 'reference_next_position_m',
-                 'reference_next_velocity_m_s', 'feedforward_position_m',
-                 'feedforward_velocity_m_s', 'proper_feedforward_position_m',
-                 'proper_feedforward_velocity_m_s', 'supported_position_m', 'contact', 'split',
-                 'blow_peak_n', 'rejected')
+
+class ModelValues:
+    """One compiled cycle's outputs: the fields of ModelOutput the node publishes, as lists.
+
+    Holds the kernel's output row (:func:`output_width` floats) and hands out
+    each field as a list when it is read; :func:`~chisel_virtual_model.messages.output_bytes`
+    encodes the row itself, so the node's cycle slices only what it publishes.
+    """
+
+    __slots__ = ('row', 'force_n', 'rejected', '_a')
 
     def __init__(self, row, force, a, rejected):
-        (self.filtered_force_n, self.reference_position_m, self.reference_velocity_m_s,
-         self.reference_next_position_m, self.reference_next_velocity_m_s,
-         self.feedforward_position_m, self.feedforward_velocity_m_s,
-         self.proper_feedforward_position_m, self.proper_feedforward_velocity_m_s) = (
-            row[i:i + a] for i in range(0, 9 * a, a))
-        z, contact, split, peak = row[9 * a:]
-        self.supported_position_m, self.contact, self.split = z, contact != 0.0, split != 0.0
-        self.blow_peak_n, self.force_n, self.rejected = peak, force, rejected
+        self.row, self.force_n, self._a, self.rejected = row, force, a, rejected
+
+    filtered_force_n = _block(0, 'list: The filtered force F_v per axis [N].')
+    reference_position_m = _block(1, 'list: The proper model at t_k [m].')
+    reference_velocity_m_s = _block(2, 'list: Its velocity [m/s].')
+    reference_next_position_m = _block(3, 'list: The proper model at t_k+1 [m].')
+    reference_next_velocity_m_s = _block(4, 'list: Its velocity [m/s].')
+    feedforward_position_m = _block(5, 'list: The modified feed-forward model [m].')
+    feedforward_velocity_m_s = _block(6, 'list: Its velocity [m/s].')
+    proper_feedforward_position_m = _block(7, 'list: The proper feed-forward model [m].')
+    proper_feedforward_velocity_m_s = _block(8, 'list: Its velocity [m/s].')
+
+    @property
+    def supported_position_m(self):
+        """Float: where the supported object is [m]."""
+        return self.row[9 * self._a]
+
+    @property
+    def contact(self):
+        """Bool: the chisel is on the tissue."""
+        return self.row[9 * self._a + 1] != 0.0
+
+    @property
+    def split(self):
+        """Bool: the tissue has split."""
+        return self.row[9 * self._a + 2] != 0.0
+
+    @property
+    def blow_peak_n(self):
+        """Float: the peak of a blow that ends this cycle [N] (0 otherwise)."""
+        return self.row[9 * self._a + 3]
 
 
 class PythonModel:
