@@ -130,7 +130,6 @@ class _Layout:
         writer._flush()
         self._struct = struct.Struct('<' + ''.join(f for f, _, _ in writer.parts))
         self.size = self._struct.size
-        self._consts = [c for _, c, _ in writer.parts]
         # Where each constant and each value slot sits in the unpacked tuple.
         self._unpacked_const, self._var_slices = [], []
         i = 0
@@ -154,6 +153,8 @@ class _Layout:
                 self._value_fields.append((f'v{i}', n))
         self._dtype = np.dtype(dtype)
         assert self._dtype.itemsize == self.size
+        self._pack_groups, self._unpack_fast = _specialize(
+            self._struct, writer.parts, self._unpacked_const, self._var_slices)
 
     def _pack_many(self, t_ns, values):
         """Return the bytes of one message per stamp of ``t_ns``; ``values``: (N, n) per slot."""
@@ -177,24 +178,46 @@ class _Layout:
         return [data[i:i + size] for i in range(0, len(data), size)]
 
     def _pack(self, values):
-        args = []
-        it = iter(values)
-        for const in self._consts:
-            if const is not None:
-                args.append(const)
-            else:
-                args.extend(next(it))
-        return self._struct.pack(*args)
+        """Return the bytes of ``values``: one sequence per value slot (the stamp's two first)."""
+        return self._pack_groups(*values)
 
     def _unpack(self, data):
         """Return the value slots of ``data``, or None if it has another shape."""
         if len(data) != self.size:
             return None
-        items = self._struct.unpack(data)
-        for i, const in self._unpacked_const:
-            if items[i] != const:
-                return None
-        return [items[a:b] for a, b in self._var_slices]
+        return self._unpack_fast(data)
+
+
+def _specialize(packer, parts, consts_at, slices):
+    """Return a layout's ``(pack(*groups), unpack(data))``, written out for its slots.
+
+    ``pack`` takes one sequence per value slot and calls ``packer.pack``
+    with the constants bound in between; ``unpack`` checks the constants of
+    the unpacked tuple and returns the slots' items, or None. Both are the
+    layout's loops over its parts unrolled into one expression each (as
+    :mod:`dataclasses` writes its methods): an encode takes 23-32 % less
+    time, a decode 12-30 % (docs/results.md, "Codecs written out per layout").
+    """
+    env = {'_pack': packer.pack, '_unpack': packer.unpack}
+    args, groups = [], []
+    for i, (_, const, _) in enumerate(parts):
+        if const is None:
+            groups.append(f'g{len(groups)}')
+            args.append(f'*{groups[-1]}')
+        else:
+            env[f'c{i}'] = const
+            args.append(f'c{i}')
+    checks = ' or '.join(f'items[{i}] != k{n}' for n, (i, _) in enumerate(consts_at)) or 'False'
+    env.update({f'k{n}': const for n, (_, const) in enumerate(consts_at)})
+    source = (f"def pack({', '.join(groups)}):\n"
+              f"    return _pack({', '.join(args)})\n"
+              f"def unpack(data):\n"
+              f"    items = _unpack(data)\n"
+              f"    if {checks}:\n"
+              f"        return None\n"
+              f"    return [{', '.join(f'items[{a}:{b}]' for a, b in slices)}]\n")
+    exec(compile(source, f'<wire layout {packer.format}>', 'exec'), env)  # noqa: S102
+    return env['pack'], env['unpack']
 
 
 class JointStateLayout(_Layout):
@@ -234,7 +257,7 @@ class JointStateLayout(_Layout):
         filled ones), each with one float per joint.
         """
         t_ns = int(t_ns)
-        return self._pack([(t_ns // _NS, t_ns % _NS)] + list(fields))
+        return self._pack_groups((t_ns // _NS, t_ns % _NS), *fields)
 
     def encode_many(self, t_ns, *fields):
         """Return the CDR bytes of N messages, one :meth:`encode` per row, as a list.
@@ -326,7 +349,7 @@ class WrenchLayout(_Layout):
     def encode(self, t_ns, values):
         """Return the CDR bytes of ``(fx, fy, fz, tx, ty, tz)`` at stamp ``t_ns``."""
         t_ns = int(t_ns)
-        return self._pack([(t_ns // _NS, t_ns % _NS), values])
+        return self._pack_groups((t_ns // _NS, t_ns % _NS), values)
 
     def encode_many(self, t_ns, values):
         """Return the CDR bytes of N wrenches, one :meth:`encode` per row, as a list.
