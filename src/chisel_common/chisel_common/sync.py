@@ -67,7 +67,7 @@ class StampJoin:
         """
         self._buffers[name][t_ns] = value
         if self.newest_only:
-            return self._newest()
+            return self._newest(t_ns)
         out = []
         first = self._buffers[self.inputs[0]]
         while first:
@@ -77,22 +77,24 @@ class StampJoin:
             out.append((t, tuple(self._buffers[n].pop(t) for n in self.inputs)))
         return out
 
-    def _newest(self):
+    def _newest(self, t_ns):
+        # A stamp is released the moment it completes, so none waits complete:
+        # the one this value may complete is its own, t_ns, the newest there is.
         bufs = [self._buffers[n] for n in self.inputs]
-        common = set(bufs[0]).intersection(*bufs[1:])
-        if not common:
-            if self.pending() > self.max_pending:
-                self.dropped += self.pending()
-                for b in bufs:
-                    b.clear()
-            return []
-        t = max(common)
-        values = tuple(b.pop(t) for b in bufs)
         for b in bufs:
-            for old in [s for s in b if s < t]:
-                del b[old]
-                self.dropped += 1
-        return [(t, values)]
+            if t_ns not in b:
+                if self.pending() > self.max_pending:
+                    self.dropped += self.pending()
+                    for b in bufs:
+                        b.clear()
+                return []
+        values = tuple(b.pop(t_ns) for b in bufs)
+        for b in bufs:
+            if b:
+                for old in [s for s in b if s < t_ns]:
+                    del b[old]
+                    self.dropped += 1
+        return [(t_ns, values)]
 
 
 class TickSchedule:

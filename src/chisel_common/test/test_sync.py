@@ -46,6 +46,39 @@ def test_realtime_join_clears_when_a_partner_stops():
     assert join.pending() == 0 and join.dropped == 6
 
 
+def test_realtime_join_releases_the_newest_complete_stamp_of_any_arrival_order():
+    # Losses, reordering, late and repeated stamps against the rule itself:
+    # after each value, the newest stamp every input has is released and every
+    # older value dropped; with none complete, more than max_pending clear all.
+    import random
+    rng = random.Random(3)
+    join = StampJoin(('reference', 'feedforward'), newest_only=True, max_pending=6)
+    buffers, dropped, released = {'reference': {}, 'feedforward': {}}, 0, 0
+    for step in range(5000):
+        name = rng.choice(('reference', 'feedforward'))
+        t = step // 2 + rng.choice((0, 0, 0, -1, -3, 2, 9))
+        got = join.put(name, t, (name, step))
+        buffers[name][t] = (name, step)
+        common = set(buffers['reference']) & set(buffers['feedforward'])
+        want = []
+        if common:
+            newest = max(common)
+            want = [(newest, (buffers['reference'].pop(newest),
+                              buffers['feedforward'].pop(newest)))]
+            for b in buffers.values():
+                for old in [s for s in b if s < newest]:
+                    del b[old]
+                    dropped += 1
+        elif sum(map(len, buffers.values())) > 6:
+            dropped += sum(map(len, buffers.values()))
+            for b in buffers.values():
+                b.clear()
+        assert got == want, step
+        released += len(got)
+    assert join.dropped == dropped and join.pending() == sum(map(len, buffers.values()))
+    assert released > 500 and dropped > 100  # both paths ran, many times
+
+
 def test_join_rejects_duplicate_inputs():
     with pytest.raises(ValueError, match='distinct'):
         StampJoin(('a', 'a'))
