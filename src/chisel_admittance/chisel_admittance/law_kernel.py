@@ -21,6 +21,8 @@ compiled kernel runs (:func:`kernels`: the package's ahead-of-time module
 itself, with the reason.
 """
 
+from operator import is_not
+
 import numpy as np
 
 from chisel_common import jit
@@ -203,6 +205,8 @@ class CompiledLaw:
             self._bounds.append((start, start + g.num_axes))
             start += g.num_axes
         self._inp = np.zeros((6, n))
+        self._inp_flat = self._inp.reshape(-1)  # a view: the rows one after the other
+        self._weights = None  # the weights tuple last copied into _w
         self._state = np.zeros((3, n))
         self._w = np.zeros(3)
         self._cmd = np.zeros(n)
@@ -232,17 +236,20 @@ class CompiledLaw:
     def command(self, x_ref, x_d, v_ff, v_ffp, v_ref, v_next):
         """Return ``(velocity list, rejected)`` of this cycle; advance the law's states.
 
+        Each input is a list of one float per axis.
+
         As :meth:`StackedLaw.step`: a non-finite input gives zero and moves
         no state and no weight.
         """
-        inp = self._inp
-        inp[0], inp[1], inp[2], inp[3], inp[4], inp[5] = x_ref, x_d, v_ff, v_ffp, v_ref, v_next
-        written = self._written
-        if written is None or not all(a is b for a, b in zip(self._lists(), written)):
+        # One assignment of the six inputs (row after row), not one per row.
+        self._inp_flat[:] = x_ref + x_d + v_ff + v_ffp + v_ref + v_next
+        if self._written is None or any(map(is_not, self._lists(), self._written)):
             self._load()  # the Python side set the states (restart, copy, first cycle)
         weights = self.law.weights
-        self._w[:] = weights
-        if self._kernel(inp, self._state, self._par, self._w, True, self._cmd):
+        if weights is not self._weights:  # a new tuple: a switch ramps, a rebuild copied
+            self._w[:] = weights
+            self._weights = weights
+        if self._kernel(self._inp, self._state, self._par, self._w, True, self._cmd):
             return self._zero, True
         self._store()
         for g in self._groups:  # a switch ramps (returns at once when it is done)
