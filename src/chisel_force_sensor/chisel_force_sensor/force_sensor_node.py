@@ -76,6 +76,9 @@ class _BagSource:
     def sample(self, k, dt_s):
         return self._rows[k].copy() if k < len(self._rows) else np.zeros(6)
 
+    def sample_list(self, k, dt_s):
+        return self._rows[k].tolist() if k < len(self._rows) else [0.0] * 6
+
     def num_samples(self, dt_s):
         return len(self._rows)
 
@@ -179,11 +182,13 @@ class ForceSensorNode(GraphNode):
     def publish_sample(self, k, t_ns):
         """Publish sample ``k`` stamped ``t_ns``: the node's one step."""
         if self.operator is None:
-            wrench = self.source.sample(k, self.dt_s)
+            wrench = self.source.sample_list(k, self.dt_s)
         else:
-            wrench = self.operator.sample(k, k * self.dt_s, *self._drive_state)
-        wrench = self.sensor.step(wrench, self._drive_velocity)
-        self.pub.publish(self._layout.encode(t_ns, wrench.tolist()))
+            wrench = self.operator.sample(k, k * self.dt_s, *self._drive_state).tolist()
+        # Lists, not arrays: an ideal sensor's reading takes no numpy call
+        # (docs/results.md, "The sensor's sample as a list").
+        wrench = self.sensor.step_values(wrench, self._drive_velocity)
+        self.pub.publish(self._layout.encode(t_ns, wrench))
 
     def _on_drive_state(self, data):
         try:

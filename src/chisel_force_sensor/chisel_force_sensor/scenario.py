@@ -493,6 +493,20 @@ class Scenario:
             Shape ``(6,)``, ordered as :data:`CHANNELS` (N, N*m). Equal, bit for
             bit, to ``samples(dt_s)[k]``, whatever was sampled before.
         """
+        values, row = self._block_row(k, dt_s)
+        return values[row].copy()
+
+    def sample_list(self, k, dt_s):
+        """Return :meth:`sample` as a list of six floats (the realtime node's step).
+
+        The same values; one conversion from the kept block instead of a copy
+        that the node would convert again.
+        """
+        values, row = self._block_row(k, dt_s)
+        return values[row].tolist()
+
+    def _block_row(self, k, dt_s):
+        """Return ``(the block's values, the row)`` of sample ``k``; evaluate the block if needed."""
         if isinstance(k, (bool, np.bool_)) or not isinstance(k, numbers.Integral):
             raise TypeError(f'k: must be an integer sample index, got {k!r}')
         k = int(k)
@@ -503,7 +517,7 @@ class Scenario:
         key = (dt_s, block)
         values = self._kept.get(key)
         if values is not None:
-            return values[row].copy()
+            return values, row
         values = self._cache.get(key)
         if values is None:
             values = self._evaluate_block(block, dt_s)
@@ -512,7 +526,7 @@ class Scenario:
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(key)
-        return values[row].copy()
+        return values, row
 
     def prefetch(self, dt_s, n):
         """Evaluate the blocks of samples ``0 .. n - 1`` now and keep them.

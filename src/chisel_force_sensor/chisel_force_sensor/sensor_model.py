@@ -117,6 +117,7 @@ class SensorModel:
         self._has_bias = bool(np.any(self.bias != 0.0))
         self._has_drift = bool(np.any(self.drift_per_s != 0.0))
         self._has_inertia = self.inertial_mass_kg > 0.0 or self.inertial_inertia_kg_m2 > 0.0
+        self._ideal = self.ideal
         self.reset()
 
     @property
@@ -197,6 +198,30 @@ class SensorModel:
         if self.tare_history_samples:
             self._history.append((raw.copy(), velocity))
         return raw - self._offset if self._tared else raw
+
+    def step_values(self, wrench, drive_velocity=None):
+        """Return :meth:`step` as a list of six floats; ``wrench`` a list of six floats.
+
+        The realtime node's step. An ideal sensor (:attr:`ideal`) reads the
+        sample itself, less the tare offset, in list arithmetic (the same
+        float64 operations as :meth:`step`'s arrays); the history keeps the
+        list, so neither the caller nor this object may change it afterwards.
+        Any effect on: :meth:`step`, converted.
+        """
+        if not self._ideal:
+            return self.step(wrench, drive_velocity).tolist()
+        if len(wrench) != WRENCH_SIZE:
+            raise ValueError(f'wrench must have shape (6,), got ({len(wrench)},)')
+        velocity = None if drive_velocity is None else list(drive_velocity)
+        if velocity is not None and len(velocity) not in (3, 5):
+            raise ValueError(f'drive_velocity must hold 3 or 5 values, got {len(velocity)}')
+        self._last_velocity = velocity
+        self._k += 1
+        if self.tare_history_samples:
+            self._history.append((wrench, velocity))
+        if self._tared:
+            return [w - o for w, o in zip(wrench, self._offset.tolist())]
+        return wrench
 
     def _inertial_force(self, velocity):
         # The drive's mean acceleration over [t_k-1, t_k]; zero at the first

@@ -176,6 +176,13 @@ def test_sample_equals_samples_bit_for_bit_in_any_order():
     row = s.sample(7, dt)
     row[:] = 1e9
     assert np.array_equal(s.sample(7, dt), all_samples[7])
+    # The node's list of the same sample, kept (prefetched) blocks or not.
+    assert [fresh.sample_list(k, dt) for k in range(n)] == all_samples.tolist()
+    kept = rich_scenario()
+    kept.prefetch(dt, n)
+    listed = kept.sample_list(7, dt)
+    listed[:] = [1e9] * 6
+    assert [kept.sample_list(k, dt) for k in range(n)] == all_samples.tolist()
 
 
 def test_prefetched_blocks_are_the_same_samples_and_are_not_evaluated_again(monkeypatch):
@@ -242,6 +249,8 @@ def test_sample_arguments_are_checked():
         s.sample(-1, 0.001)
     with pytest.raises(TypeError, match='k'):
         s.sample(1.0, 0.001)
+    with pytest.raises(ValueError, match='k'):
+        s.sample_list(-1, 0.001)
     with pytest.raises(ValueError, match='dt_s'):
         s.sample(0, 0.0)
     with pytest.raises(ValueError, match='dt_s'):

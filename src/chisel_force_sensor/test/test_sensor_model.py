@@ -144,6 +144,28 @@ def test_tare_removes_the_bias_at_rest():
     np.testing.assert_allclose(again.offset, bias + hand[100:].mean(axis=0), rtol=1e-12)
 
 
+@pytest.mark.parametrize('effects', [{}, {'bias': [1.0, -2.0, 0.5, 0.01, 0.02, -0.03]},
+                                     {'natural_frequency_hz': 300.0, 'damping_ratio': 0.3}])
+def test_step_values_is_step_as_a_list(effects):
+    # The node's list step against step(): before and after a tare (the
+    # history it keeps is the same readings), with and without an effect on.
+    lists, arrays = (SensorModel(DT, tare_history_samples=60, **effects) for _ in range(2))
+    assert lists.ideal == (not effects)
+    rest = [0.0, 0.0, 0.0, 0.0, 0.0]
+    for k, f in enumerate(_wrenches(400)):
+        if k == 100:
+            a, b = lists.tare(60), arrays.tare(60)
+            assert a.success and b.success
+            np.testing.assert_array_equal(a.offset, b.offset)
+        got = lists.step_values(f.tolist(), rest)
+        assert type(got) is list and len(got) == 6
+        assert got == arrays.step(f, rest).tolist(), k
+    with pytest.raises(ValueError, match=r'wrench must have shape \(6,\), got \(5,\)'):
+        lists.step_values([0.0] * 5, rest)
+    with pytest.raises(ValueError, match='3 or 5'):
+        lists.step_values([0.0] * 6, [0.0])
+
+
 def test_tare_refuses_when_the_chisel_moves():
     sensor = SensorModel(DT, bias=0.5, tare_history_samples=50, tare_max_speed_m_s=1e-3,
                          tare_max_rate_rad_s=1e-2)
