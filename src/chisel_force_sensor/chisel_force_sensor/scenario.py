@@ -506,7 +506,7 @@ class Scenario:
         return values[row].tolist()
 
     def _block_row(self, k, dt_s):
-        """Return ``(the block's values, the row)`` of sample ``k``; evaluate the block if needed."""
+        """Return ``(the block's values, the row)`` of sample ``k``, evaluating the block."""
         if isinstance(k, (bool, np.bool_)) or not isinstance(k, numbers.Integral):
             raise TypeError(f'k: must be an integer sample index, got {k!r}')
         k = int(k)

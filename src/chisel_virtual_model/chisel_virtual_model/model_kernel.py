@@ -320,7 +320,7 @@ def kernels():
 
 
 def _block(i, doc):
-    """A property: block ``i`` (``a`` floats) of a :class:`ModelValues` row, as a list."""
+    """Return a property: block ``i`` (``a`` floats) of a :class:`ModelValues` row, a list."""
     def get(self):
         a = self._a
         return self.row[i * a:(i + 1) * a]
