@@ -82,15 +82,16 @@ class StampJoin:
         # the one this value may complete is its own, t_ns, the newest there is.
         bufs = [self._buffers[n] for n in self.inputs]
         for b in bufs:
-            if t_ns not in b:
-                if self.pending() > self.max_pending:
-                    self.dropped += self.pending()
-                    for b in bufs:
-                        b.clear()
+            if t_ns not in b:  # (a loop, not any(): this runs twice a cycle)
+                pending = self.pending()
+                if pending > self.max_pending:
+                    self.dropped += pending
+                    for waiting in bufs:
+                        waiting.clear()
                 return []
         values = tuple(b.pop(t_ns) for b in bufs)
         for b in bufs:
-            if b:
+            if b:  # (in a steady loop every buffer is empty by now)
                 for old in [s for s in b if s < t_ns]:
                     del b[old]
                     self.dropped += 1
