@@ -177,10 +177,6 @@ class _Layout:
         data, size = records.tobytes(), self.size
         return [data[i:i + size] for i in range(0, len(data), size)]
 
-    def _pack(self, values):
-        """Return the bytes of ``values``: one sequence per value slot (the stamp's two first)."""
-        return self._pack_groups(*values)
-
     def _unpack(self, data):
         """Return the value slots of ``data``, or None if it has another shape."""
         if len(data) != self.size:
