@@ -117,14 +117,14 @@ class SensorModel:
         self._has_bias = bool(np.any(self.bias != 0.0))
         self._has_drift = bool(np.any(self.drift_per_s != 0.0))
         self._has_inertia = self.inertial_mass_kg > 0.0 or self.inertial_inertia_kg_m2 > 0.0
-        self._ideal = self.ideal
+        self._ideal = not (self._has_bias or self._has_drift or self._has_inertia
+                           or self.natural_frequency_hz is not None)
         self.reset()
 
     @property
     def ideal(self):
         """bool: Every effect is off: :meth:`step` returns its input (until a tare)."""
-        return not (self._has_bias or self._has_drift or self._has_inertia
-                    or self.natural_frequency_hz is not None)
+        return self._ideal
 
     @property
     def needs_motion(self):
