@@ -26,7 +26,7 @@ def output_bytes(t_ns, out, layouts=graph_layouts(3), resyncs=0):
       effort[0] = peak of a blow ending now.
     """
     if type(out) is ModelValues:
-        return _row_bytes(t_ns, out.row, out.force_n, out._a, layouts, resyncs)
+        return _row_bytes(t_ns, out.row, out.force_n, out.num_axes, layouts, resyncs)
 
     def floats(values):  # a ModelOutput's arrays, or a compiled cycle's lists
         return values if isinstance(values, list) else values.tolist()

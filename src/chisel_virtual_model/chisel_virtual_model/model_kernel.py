@@ -322,7 +322,7 @@ def kernels():
 def _block(i, doc):
     """Return a property: block ``i`` (``a`` floats) of a :class:`ModelValues` row, a list."""
     def get(self):
-        a = self._a
+        a = self.num_axes
         return self.row[i * a:(i + 1) * a]
     return property(get, doc=doc)
 
@@ -335,10 +335,10 @@ class ModelValues:
     encodes the row itself, so the node's cycle slices only what it publishes.
     """
 
-    __slots__ = ('row', 'force_n', 'rejected', '_a')
+    __slots__ = ('row', 'force_n', 'rejected', 'num_axes')
 
     def __init__(self, row, force, a, rejected):
-        self.row, self.force_n, self._a, self.rejected = row, force, a, rejected
+        self.row, self.force_n, self.num_axes, self.rejected = row, force, a, rejected
 
     filtered_force_n = _block(0, 'list: The filtered force F_v per axis [N].')
     reference_position_m = _block(1, 'list: The proper model at t_k [m].')
@@ -353,22 +353,22 @@ class ModelValues:
     @property
     def supported_position_m(self):
         """Float: where the supported object is [m]."""
-        return self.row[9 * self._a]
+        return self.row[9 * self.num_axes]
 
     @property
     def contact(self):
         """Bool: the chisel is on the tissue."""
-        return self.row[9 * self._a + 1] != 0.0
+        return self.row[9 * self.num_axes + 1] != 0.0
 
     @property
     def split(self):
         """Bool: the tissue has split."""
-        return self.row[9 * self._a + 2] != 0.0
+        return self.row[9 * self.num_axes + 2] != 0.0
 
     @property
     def blow_peak_n(self):
         """Float: the peak of a blow that ends this cycle [N] (0 otherwise)."""
-        return self.row[9 * self._a + 3]
+        return self.row[9 * self.num_axes + 3]
 
 
 class PythonModel:
